@@ -1,0 +1,61 @@
+//! The command line: a thin shell over the libraries, one module per subcommand.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand, ValueEnum};
+
+/// How results and diagnostics are printed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Format {
+    /// For people: colours, source snippets, tables.
+    Human,
+    /// One JSON object on stdout, for tools.
+    Json,
+    /// GitHub Actions workflow annotations (`drape check` only).
+    Github,
+}
+
+/// Process exit status, the same for every subcommand.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Exit {
+    /// Nothing wrong.
+    Ok = 0,
+    /// Diagnostics (errors) were found.
+    Diagnostics = 1,
+    /// Bad usage or an I/O error.
+    Usage = 2,
+    /// A run was aborted (runtime safety stop).
+    Abort = 3,
+}
+
+impl From<Exit> for ExitCode {
+    fn from(e: Exit) -> ExitCode {
+        ExitCode::from(e as u8)
+    }
+}
+
+#[derive(Debug, Parser)]
+#[command(name = "drape", version, about = "Check, compile and run garment-flattening strategies on Baxter")]
+struct Cli {
+    /// Output format.
+    #[arg(long, global = true, value_enum, default_value_t = Format::Human)]
+    format: Format,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {}
+
+/// Parses the command line and runs the subcommand.
+pub fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { Exit::Usage.into() } else { Exit::Ok.into() };
+        }
+    };
+    let exit: Exit = match cli.command {};
+    exit.into()
+}
