@@ -97,6 +97,14 @@ pub enum BackendError {
         /// The error, radians.
         error: f64,
     },
+    /// A gripper failed: it closed fully on nothing, reports an error, or is not calibrated.
+    #[error("the {arm} gripper {reason}")]
+    Gripper {
+        /// Which gripper.
+        arm: Arm,
+        /// What happened and what to do, e.g. `closed fully on nothing (position 0.0%)`.
+        reason: String,
+    },
     /// No usable camera frame.
     #[error("no depth frame from the {camera:?} camera: {reason}")]
     Camera {

@@ -1,0 +1,416 @@
+//! What the ROS tests share: a real `roscore` from Debian on a free port, the fake Baxter node,
+//! and a hand-built plan.
+#![allow(dead_code)]
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::os::unix::process::CommandExt;
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::{Arc, Mutex, OnceLock};
+use std::time::{Duration, Instant};
+
+use drape_compiler::plan::{
+    Action, ArmPoint, GripperCommand, Hashes, Header, Motion, PLAN_SCHEMA, PerArm, Plan, SourceSpan, StartState, Step,
+    StepKind, Timing, Trajectory, Waypoint,
+};
+use drape_core::{Arm, Configuration, Pose, Shape, StrategyId};
+use drape_robot::CameraRole;
+use drape_runtime::ros::fake::Received;
+use drape_runtime::ros::{RosBackend, RosConfig};
+use drape_runtime::{BackendError, RobotBackend, RobotState, Tolerances};
+
+/// Whether Debian's ROS 1 is installed; prints the skip line when not.
+pub fn roscore_installed() -> bool {
+    let found = ["roscore", "rostopic"].iter().all(|tool| {
+        Command::new("sh")
+            .args(["-c", &format!("command -v {tool}")])
+            .stdout(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success())
+    });
+    if !found {
+        println!("skipped: roscore not installed (scripts/setup.d/ros.sh installs it)");
+    }
+    found
+}
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).expect("a free local port")
+}
+
+/// Whether an XML-RPC server on `port` answers the master's `getPid`.
+pub fn master_answers(port: u16) -> bool {
+    let body = "<?xml version=\"1.0\"?><methodCall><methodName>getPid</methodName><params><param><value>\
+                <string>/drape_test_probe</string></value></param></params></methodCall>";
+    let request = format!(
+        "POST / HTTP/1.0\r\nHost: localhost\r\nContent-Type: text/xml\r\nContent-Length: {}\r\n\r\n{body}",
+        body.len()
+    );
+    let Ok(mut s) = TcpStream::connect_timeout(&([127, 0, 0, 1], port).into(), Duration::from_millis(300)) else {
+        return false;
+    };
+    let _ = s.set_read_timeout(Some(Duration::from_secs(2)));
+    let mut reply = String::new();
+    s.write_all(request.as_bytes()).is_ok() && s.read_to_string(&mut reply).is_ok() && reply.contains("<int>")
+}
+
+/// A `roscore` of its own, on a free port, in its own process group, logging to a temporary
+/// folder. It stops when dropped, and also when the test process dies (its stdin closes).
+pub struct Roscore {
+    wrapper: Child,
+    stdin: Option<ChildStdin>,
+    /// `http://localhost:<port>/`.
+    pub uri: String,
+    /// The port.
+    pub port: u16,
+    /// `ROS_HOME` of the master and the fakes.
+    pub home: tempfile::TempDir,
+}
+
+impl Roscore {
+    /// Starts it and waits until the master answers (panics with roscore's log after 40 s).
+    pub fn start() -> Roscore {
+        let home = tempfile::tempdir().expect("a temporary folder");
+        let port = free_port();
+        let uri = format!("http://localhost:{port}/");
+        let log = home.path().join("roscore.log");
+        // The wrapper stops roscore (SIGINT: it takes rosmaster and rosout down) once its stdin
+        // closes, which happens when the test process ends however it ends.
+        let script =
+            r#"roscore -p "$1" </dev/null >"$2" 2>&1 & r=$!; cat >/dev/null; kill -INT $r 2>/dev/null; wait $r"#;
+        let mut wrapper = Command::new("bash")
+            .args(["-c", script, "roscore-wrapper"])
+            .arg(port.to_string())
+            .arg(&log)
+            .envs(ros_env(&uri, home.path()))
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null())
+            .process_group(0)
+            .spawn()
+            .expect("bash starts");
+        let stdin = wrapper.stdin.take();
+        let started = Instant::now();
+        while !master_answers(port) {
+            if started.elapsed() > Duration::from_secs(40) {
+                let text = std::fs::read_to_string(&log).unwrap_or_default();
+                panic!("roscore did not answer on port {port} within 40 s; its log:\n{text}");
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        println!("roscore up on {uri} after {:.1} s", started.elapsed().as_secs_f64());
+        Roscore { wrapper, stdin, uri, port, home }
+    }
+
+    /// Kills the master and everything roscore started at once (SIGKILL to its process group).
+    pub fn kill_hard(&mut self) {
+        let group = format!("-{}", self.wrapper.id());
+        let _ = Command::new("kill").args(["-KILL", "--", &group]).status();
+        let _ = self.wrapper.wait();
+    }
+}
+
+impl Drop for Roscore {
+    fn drop(&mut self) {
+        drop(self.stdin.take());
+        let until = Instant::now() + Duration::from_secs(10);
+        while Instant::now() < until {
+            if let Ok(Some(_)) = self.wrapper.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        self.kill_hard();
+    }
+}
+
+fn ros_env(uri: &str, home: &std::path::Path) -> Vec<(&'static str, String)> {
+    vec![
+        ("ROS_MASTER_URI", uri.to_string()),
+        // Every node binds and advertises the loopback address only.
+        ("ROS_HOSTNAME", "localhost".into()),
+        ("ROS_HOME", home.display().to_string()),
+        ("ROS_LOG_DIR", home.join("log").display().to_string()),
+    ]
+}
+
+/// Points this process's ROS nodes at `master`. rosrust reads these variables when a node is
+/// created; they are set once, before any node exists, while the other tests of the binary
+/// wait in [`shared_master`].
+pub fn use_master(master: &Roscore) {
+    for (k, v) in ros_env(&master.uri, master.home.path()) {
+        // SAFETY: called once per process before any other thread reads the environment (the
+        // other tests are blocked on the OnceLock in `shared_master`, or there are none).
+        unsafe { std::env::set_var(k, v) };
+    }
+}
+
+/// One roscore for all the tests of a binary (None, after printing the skip line, without ROS).
+pub fn shared_master() -> Option<&'static Roscore> {
+    static MASTER: OnceLock<Option<Roscore>> = OnceLock::new();
+    let master = MASTER.get_or_init(|| {
+        if !roscore_installed() {
+            return None;
+        }
+        let m = Roscore::start();
+        use_master(&m);
+        Some(m)
+    });
+    if master.is_none() {
+        println!("skipped: roscore not installed");
+    }
+    master.as_ref()
+}
+
+/// The fake Baxter node as a child process, with what it received.
+pub struct Fake {
+    child: Child,
+    stdin: Option<ChildStdin>,
+    received: Arc<Mutex<Vec<Received>>>,
+}
+
+impl Fake {
+    /// Starts `drape-fake-baxter --stdin --report ARGS` on `master`.
+    pub fn spawn(master: &Roscore, args: &[&str]) -> Fake {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_drape-fake-baxter"))
+            .args(["--stdin", "--report"])
+            .args(args)
+            .envs(ros_env(&master.uri, master.home.path()))
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("the fake Baxter starts");
+        let stdin = child.stdin.take();
+        let stdout = child.stdout.take().expect("piped stdout");
+        let received = Arc::new(Mutex::new(Vec::new()));
+        let sink = Arc::clone(&received);
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines() {
+                let Ok(line) = line else { break };
+                match serde_json::from_str::<Received>(&line) {
+                    Ok(r) => sink.lock().unwrap().push(r),
+                    Err(e) => panic!("the fake printed {line:?}: {e}"),
+                }
+            }
+        });
+        Fake { child, stdin, received }
+    }
+
+    /// Sends a failure-injection switch (`freeze`, `resume`, `object absent`, `exit`, ...).
+    pub fn switch(&mut self, s: &str) {
+        let stdin = self.stdin.as_mut().expect("the fake's stdin is open");
+        writeln!(stdin, "{s}").and_then(|_| stdin.flush()).expect("the fake reads its stdin");
+    }
+
+    /// Everything received so far.
+    pub fn received(&self) -> Vec<Received> {
+        self.received.lock().unwrap().clone()
+    }
+
+    /// Kills it (SIGKILL: its connections drop without goodbye).
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    /// Waits for it to exit by itself.
+    pub fn wait_exit(&mut self, timeout: Duration) -> bool {
+        let until = Instant::now() + timeout;
+        while Instant::now() < until {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        false
+    }
+}
+
+impl Drop for Fake {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// The arm's joint commands received, as (fake's time, positions).
+pub fn joint_commands(received: &[Received], arm: Arm) -> Vec<(f64, Vec<f64>)> {
+    received
+        .iter()
+        .filter_map(|r| match r {
+            Received::Joint { t, arm: a, command, .. } if *a == arm => Some((*t, command.clone())),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Connects a backend to a fake running under `prefix`, retrying while the fake starts.
+pub fn connect(node: &str, prefix: &str) -> RosBackend {
+    let config = RosConfig { node_name: node.into(), connect_timeout: 10.0, ..RosConfig::default() };
+    let config = if prefix.is_empty() { config } else { config.with_topic_prefix(prefix) };
+    RosBackend::connect(config).unwrap_or_else(|e| panic!("connect {node}: {e}"))
+}
+
+/// Baxter-like start joints (s0 s1 e0 e1 w0 w1 w2).
+pub const LEFT_START: [f64; 7] = [0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0];
+/// The right arm's.
+pub const RIGHT_START: [f64; 7] = [0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0];
+
+/// `--left .. --right ..` for the fake.
+pub fn start_args() -> Vec<String> {
+    let j = |v: [f64; 7]| v.map(|x| x.to_string()).join(",");
+    vec!["--left".into(), j(LEFT_START), "--right".into(), j(RIGHT_START)]
+}
+
+fn point(time: f64, left: Option<[f64; 7]>, right: Option<[f64; 7]>) -> Waypoint {
+    let p = |j: [f64; 7]| ArmPoint { joints: j, pose: Pose::IDENTITY };
+    Waypoint { time, left: left.map(p), right: right.map(p) }
+}
+
+fn offset(base: [f64; 7], deltas: &[(usize, f64)]) -> [f64; 7] {
+    let mut j = base;
+    for &(i, d) in deltas {
+        j[i] += d;
+    }
+    j
+}
+
+fn step(index: usize, kind: StepKind, label: &str, actions: Vec<Action>) -> Step {
+    let span = SourceSpan {
+        file: "tests/hand-built.drape".into(),
+        line: index as u32 + 1,
+        column: 1,
+        end_line: index as u32 + 1,
+        end_column: 40,
+        called_from: None,
+    };
+    Step { index, kind, label: label.into(), span, start_time: 0.0, duration: 0.0, actions }
+}
+
+/// A hand-built three-step plan from [`LEFT_START`]/[`RIGHT_START`]: both arms move through
+/// three waypoints and the left gripper closes; the left arm moves along a finely sampled
+/// line and waits; the left gripper opens and the right arm returns to its start.
+pub fn three_step_plan() -> Plan {
+    let l1 = offset(LEFT_START, &[(0, 0.15), (1, 0.1)]);
+    let l2 = offset(LEFT_START, &[(0, 0.3), (1, 0.2), (5, -0.1)]);
+    let r1 = offset(RIGHT_START, &[(0, -0.15), (3, 0.1)]);
+    let r2 = offset(RIGHT_START, &[(0, -0.3), (3, 0.2)]);
+    let both = Trajectory {
+        motion: Motion::Joint,
+        fine_tune_slot: None,
+        points: vec![
+            point(0.0, Some(LEFT_START), Some(RIGHT_START)),
+            point(0.6, Some(l1), Some(r1)),
+            point(1.2, Some(l2), Some(r2)),
+        ],
+    };
+    let line = Trajectory {
+        motion: Motion::Cartesian,
+        fine_tune_slot: None,
+        points: (0..=6)
+            .map(|k| {
+                let s = k as f64 / 6.0;
+                point(0.1 * k as f64, Some(offset(l2, &[(3, 0.12 * s), (5, 0.06 * s)])), None)
+            })
+            .collect(),
+    };
+    let back = Trajectory {
+        motion: Motion::Joint,
+        fine_tune_slot: None,
+        points: vec![point(0.0, None, Some(r2)), point(0.8, None, Some(RIGHT_START))],
+    };
+    let steps = vec![
+        step(
+            0,
+            StepKind::Grasp,
+            "grasp left at table + (30 cm, 10 cm, 0)",
+            vec![Action::Move(both), Action::Gripper { arm: Arm::Left, command: GripperCommand::Close }],
+        ),
+        step(1, StepKind::Slide, "slide left by 6 cm", vec![Action::Move(line), Action::Wait { duration: 0.2 }]),
+        step(
+            2,
+            StepKind::Release,
+            "release left; move right home",
+            vec![Action::Gripper { arm: Arm::Left, command: GripperCommand::Open }, Action::Move(back)],
+        ),
+    ];
+    let mut plan = Plan {
+        schema: PLAN_SCHEMA,
+        header: Header {
+            drape_version: env!("CARGO_PKG_VERSION").into(),
+            strategy: StrategyId { shape: Shape::Towel, configuration: Configuration::new(3).unwrap() },
+            description: "hand-built for the ROS tests".into(),
+            source: "tests/hand-built.drape".into(),
+            hashes: Hashes { source: "0".repeat(64), robot: "0".repeat(64), workcell: "0".repeat(64) },
+            tool_offset: 0.1577,
+            timing: Timing { velocity_scale: 0.5, acceleration: 1.0, cartesian_speed: 0.1 },
+            duration: 0.0,
+        },
+        start: StartState {
+            holding: Arm::Right,
+            joints: PerArm { left: LEFT_START, right: RIGHT_START },
+            poses: PerArm { left: Pose::IDENTITY, right: Pose::IDENTITY },
+        },
+        steps,
+        fine_tune_slots: vec![],
+    };
+    // Round-trip through the plan format so the test drives a plan as a file would give it.
+    plan.header.duration = plan.trajectories().map(|(_, t)| t.duration()).sum();
+    Plan::from_ron(&plan.to_ron(), std::path::Path::new("hand-built.plan.ron")).expect("a valid plan")
+}
+
+/// What the mini executor saw at each action.
+#[derive(Debug)]
+pub enum Outcome {
+    /// After a trajectory.
+    Moved(RobotState),
+    /// After a gripper command.
+    Gripper(Arm, GripperCommand, drape_runtime::GripperState),
+    /// After a wait.
+    Waited,
+    /// A depth frame at a fine-tune slot.
+    Frame(CameraRole),
+}
+
+/// Steps through a plan the way the executor will: every action, holding on the first failure.
+pub fn execute(backend: &mut RosBackend, plan: &Plan, tol: &Tolerances) -> Result<Vec<Outcome>, BackendError> {
+    let mut out = Vec::new();
+    for step in &plan.steps {
+        for action in &step.actions {
+            let r = match action {
+                Action::Move(t) => backend.follow(t, tol).map(Outcome::Moved),
+                Action::Gripper { arm, command } => {
+                    backend.gripper(*arm, *command, tol).map(|g| Outcome::Gripper(*arm, *command, g))
+                }
+                Action::Wait { duration } => {
+                    std::thread::sleep(Duration::from_secs_f64(*duration));
+                    Ok(Outcome::Waited)
+                }
+                Action::FineTune { .. } => {
+                    backend.depth_frame(CameraRole::Configuration).map(|_| Outcome::Frame(CameraRole::Configuration))
+                }
+            };
+            match r {
+                Ok(o) => out.push(o),
+                Err(e) => {
+                    let _ = backend.hold();
+                    return Err(e);
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The per-joint range the plan's waypoints of `arm` span (every command must lie inside).
+pub fn plan_hull(plan: &Plan, arm: Arm) -> [(f64, f64); 7] {
+    let mut hull = plan.start.joints.get(arm).map(|j| (j, j));
+    for (_, t) in plan.trajectories() {
+        for p in &t.points {
+            if let Some(a) = p.arm(arm) {
+                for i in 0..7 {
+                    hull[i] = (hull[i].0.min(a.joints[i]), hull[i].1.max(a.joints[i]));
+                }
+            }
+        }
+    }
+    hull
+}
