@@ -90,7 +90,9 @@ fn a_plan_runs_end_to_end_on_baxters_topics() {
         assert!(frame.time > 0.0);
     }
 
-    // hold() commands where the arms are.
+    // hold() commands where the arms are (after a pause, to tell its command from the last
+    // motion's).
+    std::thread::sleep(Duration::from_millis(400));
     let now = baxter.state().unwrap();
     baxter.hold().unwrap();
     std::thread::sleep(Duration::from_millis(300));

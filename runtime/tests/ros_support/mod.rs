@@ -101,12 +101,34 @@ impl Roscore {
         Roscore { wrapper, stdin, uri, port, home }
     }
 
-    /// Kills the master and everything roscore started at once (SIGKILL to its process group).
+    /// Kills the master and everything roscore started at once (SIGKILL). roslaunch puts its
+    /// children in sessions of their own, so they are found by parent id, not process group.
     pub fn kill_hard(&mut self) {
-        let group = format!("-{}", self.wrapper.id());
-        let _ = Command::new("kill").args(["-KILL", "--", &group]).status();
+        let mut pids = vec![self.wrapper.id()];
+        let mut i = 0;
+        while i < pids.len() {
+            pids.extend(children(pids[i]));
+            i += 1;
+        }
+        let args: Vec<String> = pids.iter().map(u32::to_string).collect();
+        let _ = Command::new("kill").arg("-KILL").args(&args).stderr(Stdio::null()).status();
         let _ = self.wrapper.wait();
     }
+}
+
+/// The ids of the processes whose parent is `pid` (from /proc).
+fn children(pid: u32) -> Vec<u32> {
+    let Ok(entries) = std::fs::read_dir("/proc") else { return Vec::new() };
+    entries
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|child| {
+            // /proc/<pid>/stat: "pid (comm) state ppid ..."; comm may hold spaces or parentheses.
+            std::fs::read_to_string(format!("/proc/{child}/stat")).ok().is_some_and(|stat| {
+                stat.rsplit_once(')').and_then(|(_, rest)| rest.split_whitespace().nth(1)?.parse::<u32>().ok())
+                    == Some(pid)
+            })
+        })
+        .collect()
 }
 
 impl Drop for Roscore {
