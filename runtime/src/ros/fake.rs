@@ -285,10 +285,9 @@ fn step(world: &mut World, dt: f64, config: &FakeConfig) {
             a.target = a.position;
             a.last_command = None;
         }
-        for i in 0..7 {
-            let d = a.target[i] - a.position[i];
-            let max = if config.velocity_limited { BAXTER_VELOCITY_LIMITS[i] * dt } else { f64::INFINITY };
-            a.position[i] += d.clamp(-max, max);
+        for ((p, t), v) in a.position.iter_mut().zip(a.target).zip(BAXTER_VELOCITY_LIMITS) {
+            let max = if config.velocity_limited { v * dt } else { f64::INFINITY };
+            *p += (t - *p).clamp(-max, max);
         }
         let g = world.grippers.get_mut(arm);
         if g.moving {
@@ -518,7 +517,7 @@ pub fn run(
         let _ = joint_pub.send(js);
         let _ = gripper_pubs.left.send(gs.left);
         let _ = gripper_pubs.right.send(gs.right);
-        if depth_every > 0 && tick % depth_every == 0 {
+        if depth_every > 0 && tick.is_multiple_of(depth_every) {
             for (publisher, image) in &depth_pubs {
                 let _ = publisher.send(image.clone());
             }

@@ -428,8 +428,8 @@ pub fn plan_hull(plan: &Plan, arm: Arm) -> [(f64, f64); 7] {
     for (_, t) in plan.trajectories() {
         for p in &t.points {
             if let Some(a) = p.arm(arm) {
-                for i in 0..7 {
-                    hull[i] = (hull[i].0.min(a.joints[i]), hull[i].1.max(a.joints[i]));
+                for (h, j) in hull.iter_mut().zip(a.joints) {
+                    *h = (h.0.min(j), h.1.max(j));
                 }
             }
         }
