@@ -21,4 +21,7 @@ if command -v roscore >/dev/null 2>&1; then
     done
     echo "== ROS 1: $(command -v roscore), $(command -v rostopic)"
 fi
+# .cargo/config.toml sets this for cargo run inside the repository; exported as well for builds
+# that start elsewhere (e.g. --manifest-path), which do not read that file.
+export ROSRUST_MSG_PATH="$PWD/runtime/msg"
 FEATURES+=(ros)

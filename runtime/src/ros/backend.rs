@@ -533,6 +533,23 @@ impl RosBackend {
     }
 }
 
+/// Tolerances that cannot be compared against (NaN would never time out or go stale).
+fn check(tol: &Tolerances) -> Result<(), BackendError> {
+    let fields = [
+        ("joint", tol.joint),
+        ("settle_timeout", tol.settle_timeout),
+        ("gripper_timeout", tol.gripper_timeout),
+        ("max_state_age", tol.max_state_age),
+    ];
+    match fields.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+        Some((name, v)) => Err(BackendError::Unsupported {
+            backend: "ros",
+            what: format!("work with tolerance `{name}` = {v} (tolerances must be finite and non-negative)"),
+        }),
+        None => Ok(()),
+    }
+}
+
 fn on_joint_state(state: &State, m: &JointState) {
     let now = Instant::now();
     let stamp = convert::seconds(m.header.stamp);
@@ -557,6 +574,7 @@ impl RobotBackend for RosBackend {
     }
 
     fn follow(&mut self, trajectory: &Trajectory, tolerances: &Tolerances) -> Result<RobotState, BackendError> {
+        check(tolerances)?;
         self.follow_inner(trajectory, tolerances)
     }
 
@@ -566,6 +584,7 @@ impl RobotBackend for RosBackend {
         command: GripperCommand,
         tolerances: &Tolerances,
     ) -> Result<GripperState, BackendError> {
+        check(tolerances)?;
         self.gripper_inner(arm, command, tolerances)
     }
 
@@ -631,5 +650,25 @@ impl Drop for RosBackend {
         // Not joined: a hung master would hang the drop. The thread ends after its next check.
         self.stop.store(true, Ordering::Relaxed);
         self.watchdog.take();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_backend_can_move_to_another_thread() {
+        fn send<T: Send>() {}
+        send::<RosBackend>();
+    }
+
+    #[test]
+    fn tolerances_that_cannot_be_compared_are_refused() {
+        assert!(check(&Tolerances::default()).is_ok());
+        let nan = Tolerances { max_state_age: f64::NAN, ..Tolerances::default() };
+        let e = check(&nan).unwrap_err().to_string();
+        assert!(e.contains("max_state_age") && e.contains("NaN"), "{e}");
+        assert!(check(&Tolerances { joint: -0.1, ..Tolerances::default() }).is_err());
     }
 }

@@ -202,8 +202,8 @@ impl RosConfig {
             ("path_tolerance", self.path_tolerance.unwrap_or(1.0)),
         ];
         for (field, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return err(field, format!("{v} must be a positive number of seconds or radians"));
+            if !(v.is_finite() && v > 0.0 && v < 1e6) {
+                return err(field, format!("{v} must be a positive number of seconds or radians (under 1e6)"));
             }
         }
         if self.master_timeout < self.master_check_period {
