@@ -144,6 +144,11 @@ fn a_plan_runs_end_to_end_on_baxters_topics() {
             let max_gap = burst.windows(2).map(|w| w[1].0 - w[0].0).fold(0.0, f64::max);
             assert!(max_gap < 0.2, "{arm}: a {max_gap:.3} s gap in the command stream");
             let span = burst.last().unwrap().0 - burst[0].0;
+            println!(
+                "{arm}: {} commands over {span:.3} s for a {:.2} s trajectory, largest gap {max_gap:.3} s",
+                burst.len(),
+                t.duration()
+            );
             assert!(
                 burst.len() as f64 >= 0.5 * 100.0 * t.duration() && span >= t.duration() * 0.9,
                 "{arm}: {} commands over {span:.2} s for a {:.2} s trajectory at 100 Hz",
@@ -155,6 +160,11 @@ fn a_plan_runs_end_to_end_on_baxters_topics() {
 
     // The messages interoperate with ROS's own Python implementation: rostopic subscribes with
     // the MD5 sums of Debian's sensor_msgs and reads the state the fake publishes.
+    let python_msgs = Command::new("/usr/bin/python3").args(["-c", "import sensor_msgs.msg"]).output();
+    if !python_msgs.is_ok_and(|o| o.status.success()) {
+        println!("skipped: the rostopic cross-check (python3-sensor-msgs not installed)");
+        return;
+    }
     let echo = Command::new("timeout")
         .args(["20", "rostopic", "echo", "-n", "1", "/robot/joint_states"])
         .envs([("ROS_MASTER_URI", master.uri.as_str()), ("ROS_HOSTNAME", "localhost")])
@@ -212,6 +222,7 @@ fn a_robot_that_stops_answering_is_stale_within_the_limit() {
         }
         other => panic!("expected Stale, got {other}"),
     }
+    println!("stale noticed {waited:.3} s after the robot froze");
     assert!(waited < tol.max_state_age + 0.3, "noticed {waited:.2} s after the robot froze");
     assert!(matches!(baxter.state(), Err(BackendError::Stale { .. })));
 
@@ -283,6 +294,7 @@ fn a_robot_node_that_dies_is_a_lost_connection() {
             }
             other => panic!("{how}: expected Disconnected, got {other}"),
         }
+        println!("{how}: noticed {waited:.3} s after the node went");
         assert!(waited < tol.max_state_age + 0.5, "{how}: noticed after {waited:.2} s");
         assert!(matches!(baxter.state(), Err(BackendError::Disconnected(_))));
     }

@@ -44,6 +44,7 @@ fn a_master_that_dies_is_a_lost_connection() {
         BackendError::Disconnected(why) => assert!(why.contains("ROS master"), "{why}"),
         other => panic!("expected Disconnected, got {other}"),
     }
+    println!("master loss noticed {noticed:.3} s after it died");
     assert!(noticed < timeout + period + 1.0, "noticed {noticed:.2} s after the master died");
     // The robot itself still answers: it is the master's loss that stops the run.
     let before = joint_commands(&fake.received(), Arm::Left).len();

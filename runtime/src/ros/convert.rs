@@ -112,7 +112,7 @@ impl GripperReport {
     }
 }
 
-/// Decodes a depth image: `16UC1` (millimetres) or `32FC1` (metres; NaN, infinite, negative or
+/// Decodes a depth image: `16UC1` (millimetres; `mono16`, as some drivers label it, alike) or `32FC1` (metres; NaN, infinite, negative or
 /// beyond 65.535 m read as 0 = no reading), either byte order, any row padding.
 pub fn depth_frame(image: &Image, camera: CameraRole) -> Result<DepthFrame, String> {
     let (w, h) = (image.width as usize, image.height as usize);
