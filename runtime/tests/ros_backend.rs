@@ -43,7 +43,13 @@ fn a_plan_runs_end_to_end_on_baxters_topics() {
     let config_depth = format!("{}=32FC1", depth[1].topic);
     let extra = ["--name", "fake_baxter_e2e", "--velocity-limited", "--depth", &shape_depth, "--depth", &config_depth];
     let fake = Fake::spawn(master, &fake_args(&extra, &start));
-    let mut baxter = connect("drape_e2e", "");
+    let config = RosConfig {
+        node_name: "drape_e2e".into(),
+        speed_ratio: Some(0.9),
+        connect_timeout: 10.0,
+        ..RosConfig::default()
+    };
+    let mut baxter = RosBackend::connect(config).expect("connects");
     let plan = three_step_plan();
     let tol = Tolerances::default();
 
@@ -102,12 +108,17 @@ fn a_plan_runs_end_to_end_on_baxters_topics() {
     // one inside the range the plan spans, streamed without a gap Baxter's 0.2 s command
     // timeout would notice, each motion ending exactly on its last waypoint.
     let mut gripper_commands = Vec::new();
+    let mut ratios = 0;
     for r in &received {
         match r {
             Received::Joint { arm, mode, names, accepted, .. } => {
                 assert_eq!(*mode, 1, "POSITION_MODE");
                 assert_eq!(names, &joint_names(*arm).to_vec());
                 assert!(accepted);
+            }
+            Received::SpeedRatio { ratio, accepted, .. } => {
+                assert!(*ratio == 0.9 && *accepted);
+                ratios += 1;
             }
             Received::Gripper { arm, id, command, args, sender, sequence, accepted, .. } => {
                 assert_eq!(*arm, Arm::Left);
@@ -117,6 +128,7 @@ fn a_plan_runs_end_to_end_on_baxters_topics() {
             }
         }
     }
+    assert_eq!(ratios, 2, "the speed ratio reaches both arms");
     gripper_commands.dedup();
     assert_eq!(gripper_commands, [(1, "{\"position\": 0.0}".to_string()), (2, "{\"position\": 100.0}".to_string())]);
 

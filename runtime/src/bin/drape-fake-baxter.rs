@@ -29,6 +29,9 @@ struct Args {
     /// Move at Baxter's URDF joint speed limits instead of jumping to each command.
     #[arg(long)]
     velocity_limited: bool,
+    /// Speed ratio (of Baxter's joint speeds) until one arrives on set_speed_ratio.
+    #[arg(long, default_value_t = 0.3)]
+    speed_ratio: f64,
     /// A closing gripper meets nothing (it runs to the end of travel and reports `missed`).
     #[arg(long)]
     no_object: bool,
@@ -70,6 +73,7 @@ fn main() -> ExitCode {
         topic_prefix: args.prefix,
         rate: args.rate,
         velocity_limited: args.velocity_limited,
+        speed_ratio: args.speed_ratio,
         object: !args.no_object,
         object_position: args.object_position,
         depth_rate: args.depth_rate,

@@ -5,7 +5,8 @@
 //! with [`FakeConfig::velocity_limited`]); it answers gripper commands with `EndEffectorState`
 //! like Baxter's electric gripper (closing stops on an object when one is present, else runs to
 //! the end of travel and reports `missed`); and it publishes synthetic depth images. Like Baxter,
-//! an arm whose commands stop for [`FakeConfig::command_timeout`] holds where it is.
+//! an arm whose commands stop for [`FakeConfig::command_timeout`] holds where it is, and a
+//! velocity-limited arm moves at its speed ratio (`/robot/limb/<side>/set_speed_ratio`).
 //!
 //! Failure injection ([`Switch`]), from the bin's stdin or the `<prefix>/fake_baxter/control`
 //! topic (`std_msgs/String`): `freeze` (stop publishing state: a hung robot), `resume`,
@@ -40,8 +41,12 @@ pub struct FakeConfig {
     pub topic_prefix: String,
     /// State messages per second.
     pub rate: f64,
-    /// Move at Baxter's joint speed limits instead of jumping to each command.
+    /// Move at Baxter's joint speed limits (times the speed ratio) instead of jumping to each
+    /// command.
     pub velocity_limited: bool,
+    /// Baxter's position-mode speed ratio until one arrives on `set_speed_ratio` (Baxter's
+    /// default is 0.3).
+    pub speed_ratio: f64,
     /// Joint positions at start, radians.
     pub start: PerArm<[f64; 7]>,
     /// Whether a closing gripper meets an object (a garment).
@@ -84,6 +89,7 @@ impl Default for FakeConfig {
             topic_prefix: String::new(),
             rate: 100.0,
             velocity_limited: false,
+            speed_ratio: 0.3,
             start: PerArm { left: [0.0; 7], right: [0.0; 7] },
             object: true,
             object_position: 10.0,
@@ -163,6 +169,17 @@ pub enum Received {
         /// Whether the fake obeyed it (position mode, this arm's joints, finite).
         accepted: bool,
     },
+    /// A `std_msgs/Float64` on `set_speed_ratio`.
+    SpeedRatio {
+        /// Seconds since the fake started.
+        t: f64,
+        /// The topic's arm.
+        arm: Arm,
+        /// The ratio.
+        ratio: f64,
+        /// Whether the fake obeyed it (in (0, 1]).
+        accepted: bool,
+    },
     /// An `EndEffectorCommand`.
     Gripper {
         /// Seconds since the fake started.
@@ -186,6 +203,7 @@ pub enum Received {
 
 #[derive(Debug, Clone)]
 struct ArmSim {
+    speed_ratio: f64,
     position: [f64; 7],
     target: [f64; 7],
     last_command: Option<Instant>,
@@ -286,7 +304,7 @@ fn step(world: &mut World, dt: f64, config: &FakeConfig) {
             a.last_command = None;
         }
         for ((p, t), v) in a.position.iter_mut().zip(a.target).zip(BAXTER_VELOCITY_LIMITS) {
-            let max = if config.velocity_limited { v * dt } else { f64::INFINITY };
+            let max = if config.velocity_limited { v * a.speed_ratio * dt } else { f64::INFINITY };
             *p += (t - *p).clamp(-max, max);
         }
         let g = world.grippers.get_mut(arm);
@@ -400,7 +418,7 @@ pub fn run(
         sender: String::new(),
         sequence: 0,
     };
-    let arm = |j: [f64; 7]| ArmSim { position: j, target: j, last_command: None };
+    let arm = |j: [f64; 7]| ArmSim { speed_ratio: config.speed_ratio, position: j, target: j, last_command: None };
     let world = Arc::new(Mutex::new(World {
         arms: PerArm { left: arm(config.start.left), right: arm(config.start.right) },
         grippers: PerArm { left: gripper.clone(), right: gripper },
@@ -426,6 +444,18 @@ pub fn run(
                     command: m.command,
                     accepted,
                 });
+            })
+            .map_err(fail)?,
+        );
+        let (w, r) = (Arc::clone(&world), Arc::clone(&report));
+        let topic = RosConfig::arm_topic(&ros_config.speed_ratio_topic, a);
+        subs.push(
+            ros.subscribe::<std_msgs::Float64, _>(&topic, 4, move |m| {
+                let accepted = m.data.is_finite() && m.data > 0.0 && m.data <= 1.0;
+                if accepted {
+                    lock_world(&w).arms.get_mut(a).speed_ratio = m.data;
+                }
+                r(&Received::SpeedRatio { t: started.elapsed().as_secs_f64(), arm: a, ratio: m.data, accepted });
             })
             .map_err(fail)?,
         );
@@ -541,7 +571,7 @@ mod tests {
             sender: String::new(),
             sequence: 0,
         };
-        let a = ArmSim { position: [j; 7], target: [j; 7], last_command: None };
+        let a = ArmSim { speed_ratio: 1.0, position: [j; 7], target: [j; 7], last_command: None };
         World {
             arms: PerArm { left: a.clone(), right: a },
             grippers: PerArm { left: g.clone(), right: g },
@@ -568,6 +598,9 @@ mod tests {
         assert!(on_joint_command(&mut w, Arm::Left, &cmd));
         step(&mut w, 0.1, &config);
         let expected = [0.15, 0.15, 0.15, 0.15, 0.4, 0.4, 0.4];
+        w.arms.left.speed_ratio = 0.5;
+        step(&mut w, 0.1, &config);
+        let expected = expected.map(|x| 1.5 * x);
         assert!((0..7).all(|i| (w.arms.left.position[i] - expected[i]).abs() < 1e-12), "{:?}", w.arms.left.position);
         assert_eq!(w.arms.right.position, [0.0; 7]);
         cmd.mode = JointCommand::VELOCITY_MODE;
