@@ -76,6 +76,26 @@ fn genmsg_md5(packages: &[(&str, PathBuf)], types: &[&str]) -> Option<Vec<String
     Some(String::from_utf8_lossy(&out.stdout).lines().map(str::to_string).collect())
 }
 
+/// A message definition without comments and with normalised spacing: what its MD5 sum is made of.
+/// (A string constant's value runs to the end of its line, `#` included.)
+fn canonical(text: &str) -> Vec<String> {
+    text.lines()
+        .filter_map(|line| {
+            let words: Vec<&str> = line.split_whitespace().collect();
+            let is_string_constant = words.first() == Some(&"string") && line.contains('=');
+            let code = if is_string_constant { line } else { line.split('#').next().unwrap_or("") };
+            let code = code
+                .split_whitespace()
+                .collect::<Vec<_>>()
+                .join(" ")
+                .replace(" = ", "=")
+                .replace(" =", "=")
+                .replace("= ", "=");
+            (!code.is_empty()).then_some(code)
+        })
+        .collect()
+}
+
 fn ours(name: &str) -> String {
     generated().into_iter().find(|g| g.0 == name).map(|g| g.1).unwrap()
 }
@@ -87,10 +107,10 @@ fn baxter_messages_match_baxter_core_msgs() {
         return;
     };
     let baxter = shared.join("baxter/baxter_core_msgs/msg");
-    // Same text, byte for byte, as Baxter's package.
+    // The same fields and constants, in the same order, as Baxter's package (ours drop the comments).
     for (name, text) in SOURCES.iter().filter(|s| s.0.starts_with("baxter_core_msgs/")) {
         let file = baxter.join(format!("{}.msg", name.trim_start_matches("baxter_core_msgs/")));
-        assert_eq!(&std::fs::read_to_string(&file).unwrap(), text, "{}", file.display());
+        assert_eq!(canonical(&std::fs::read_to_string(&file).unwrap()), canonical(text), "{}", file.display());
     }
     let types =
         ["baxter_core_msgs/JointCommand", "baxter_core_msgs/EndEffectorCommand", "baxter_core_msgs/EndEffectorState"];
