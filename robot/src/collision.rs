@@ -224,10 +224,25 @@ impl CollisionModel {
 
     /// Every overlapping pair for the left and right joint vectors, deepest first (one entry per name pair).
     pub fn colliding_pairs(&self, ql: &Joints, qr: &Joints) -> Vec<Contact> {
+        self.contacts(ql, qr, None)
+    }
+
+    /// Overlapping pairs that involve `arm` (its links against anything), for the given joints of both arms.
+    pub fn colliding_pairs_of(&self, arm: Arm, ql: &Joints, qr: &Joints) -> Vec<Contact> {
+        self.contacts(ql, qr, Some(arm))
+    }
+
+    fn contacts(&self, ql: &Joints, qr: &Joints, only: Option<Arm>) -> Vec<Contact> {
         let frames = self.place(ql, qr);
         let mut isos: Vec<Option<Isometry3<f64>>> = vec![None; frames.len()];
         let mut found: BTreeMap<(String, String), f64> = BTreeMap::new();
+        let involves = |g: Group, arm: Arm| matches!(g, Group::Arm(s, _) if s == arm);
         for (i, j) in self.candidates(&frames, 0.0) {
+            if let Some(arm) = only {
+                if !involves(self.entries[i].group, arm) && !involves(self.entries[j].group, arm) {
+                    continue;
+                }
+            }
             let pi = *isos[i].get_or_insert_with(|| iso(&frames[i]));
             let pj = *isos[j].get_or_insert_with(|| iso(&frames[j]));
             let (a, b) = (&self.entries[i], &self.entries[j]);
@@ -276,6 +291,66 @@ impl CollisionModel {
             let (a, b) = pair_key(&self.entries[i].name, &self.entries[j].name);
             Proximity { a: a.to_string(), b: b.to_string(), distance }
         })
+    }
+}
+
+/// Why [`CollisionModel::solve_ik_collision_free`] found nothing.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FreeIkError {
+    /// No IK solution at all.
+    #[error(transparent)]
+    Unreachable(#[from] crate::ik::IkFailure),
+    /// Solutions exist, but every one tried collides.
+    #[error(
+        "the {arm} arm reaches the pose, but all {tries} solutions tried collide; the last one: {}",
+        contacts.iter().map(|c| format!("{} <-> {} ({:.1} mm)", c.a, c.b, c.depth * 1e3)).collect::<Vec<_>>().join(", ")
+    )]
+    Colliding {
+        /// The arm.
+        arm: Arm,
+        /// Solutions tried.
+        tries: u32,
+        /// The last solution tried.
+        last: crate::ik::IkSolution,
+        /// Its contacts.
+        contacts: Vec<Contact>,
+    },
+}
+
+impl CollisionModel {
+    /// IK for `arm` whose solution is also collision-free with the other arm held at `other`: the solution from
+    /// `seed` first, then solutions from `tries - 1` random starts drawn from `opts.rng_seed` (deterministic).
+    pub fn solve_ik_collision_free(
+        &self,
+        arm: Arm,
+        target: &crate::ik::IkTarget,
+        seed: &Joints,
+        other: &Joints,
+        opts: &crate::ik::IkOptions,
+        tries: u32,
+    ) -> Result<crate::ik::IkSolution, FreeIkError> {
+        let chain = match arm {
+            Arm::Left => &self.left,
+            Arm::Right => &self.right,
+        };
+        let mut rng = SplitMix64::new(opts.rng_seed ^ 0x00c0_111d);
+        let mut last = None;
+        for t in 0..tries.max(1) {
+            let start: Joints =
+                if t == 0 { *seed } else { std::array::from_fn(|k| rng.uniform(chain.lower[k], chain.upper[k])) };
+            let o = crate::ik::IkOptions { rng_seed: opts.rng_seed.wrapping_add(t as u64), ..*opts };
+            let sol = chain.solve_ik(target, &start, &o)?;
+            let contacts = match arm {
+                Arm::Left => self.colliding_pairs_of(arm, &sol.joints, other),
+                Arm::Right => self.colliding_pairs_of(arm, other, &sol.joints),
+            };
+            if contacts.is_empty() {
+                return Ok(sol);
+            }
+            last = Some((sol, contacts));
+        }
+        let (last, contacts) = last.expect("at least one try");
+        Err(FreeIkError::Colliding { arm, tries: tries.max(1), last, contacts })
     }
 }
 

@@ -1,6 +1,6 @@
 //! Property tests: mirror symmetry, FK of IK round trips, the Jacobian against finite differences, limits.
 
-use drape_robot::nalgebra::{Matrix3, Rotation3, Vector3};
+use drape_robot::nalgebra::{Matrix3, Vector3};
 use drape_robot::{Arm, Chain, DOF, IkOptions, IkTarget, Joints, Robot};
 use proptest::prelude::*;
 
@@ -34,11 +34,9 @@ proptest! {
         let flip = Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, 1.0));
         let mirrored = flip * tl.rotation.to_rotation_matrix().matrix() * flip;
         let rr = *tr.rotation.to_rotation_matrix().matrix();
-        // Conjugating by the reflection keeps x and z axes' mirror images; the y axis turns over.
-        let ry = Matrix3::from_diagonal(&Vector3::new(-1.0, -1.0, 1.0));
-        let d1 = (mirrored - rr).norm();
-        let d2 = (mirrored * ry - rr).norm();
-        prop_assert!(d1.min(d2) < 1e-5, "rotation mismatch {d1} {d2}");
+        // Conjugation by the reflection: quaternion (x, y, z, w) becomes (-x, y, -z, w).
+        let d = (mirrored - rr).norm();
+        prop_assert!(d < 1e-5, "rotation differs from the mirror image by {d}");
     }
 
     #[test]
@@ -65,12 +63,11 @@ proptest! {
             let (mut qp, mut qm) = (q, q);
             qp[i] += h;
             qm[i] -= h;
-            let (tp, tm) = (chain.fk(&qp), chain.fk(&qm));
-            let lin = (tp.translation.vector - tm.translation.vector) / (2.0 * h);
-            let rot = Rotation3::from_matrix_unchecked(
-                *(tp.rotation * tm.rotation.inverse()).to_rotation_matrix().matrix(),
-            );
-            let ang = rot.scaled_axis() / (2.0 * h);
+            let (tp, tm) = (chain.fk_frame(&qp), chain.fk_frame(&qm));
+            let lin = (tp.p - tm.p) / (2.0 * h);
+            // Angular velocity from the skew part of Rp Rm^T (exact to second order for tiny angles, unlike acos).
+            let m = tp.r * tm.r.transpose();
+            let ang = Vector3::new(m[(2, 1)] - m[(1, 2)], m[(0, 2)] - m[(2, 0)], m[(1, 0)] - m[(0, 1)]) / (4.0 * h);
             for k in 0..3 {
                 prop_assert!((j[(k, i)] - lin[k]).abs() < 1e-6, "d p{k}/d q{i}: {} vs {}", j[(k, i)], lin[k]);
                 prop_assert!((j[(k + 3, i)] - ang[k]).abs() < 1e-6, "w{k}/d q{i}: {} vs {}", j[(k + 3, i)], ang[k]);
