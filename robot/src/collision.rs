@@ -238,20 +238,21 @@ impl CollisionModel {
         let mut found: BTreeMap<(String, String), f64> = BTreeMap::new();
         let involves = |g: Group, arm: Arm| matches!(g, Group::Arm(s, _) if s == arm);
         for (i, j) in self.candidates(&frames, 0.0) {
-            if let Some(arm) = only {
-                if !involves(self.entries[i].group, arm) && !involves(self.entries[j].group, arm) {
-                    continue;
-                }
+            if let Some(arm) = only
+                && !involves(self.entries[i].group, arm)
+                && !involves(self.entries[j].group, arm)
+            {
+                continue;
             }
             let pi = *isos[i].get_or_insert_with(|| iso(&frames[i]));
             let pj = *isos[j].get_or_insert_with(|| iso(&frames[j]));
             let (a, b) = (&self.entries[i], &self.entries[j]);
-            if let Ok(Some(c)) = query::contact(&pi, a.shape.as_ref(), &pj, b.shape.as_ref(), 0.0) {
-                if c.dist <= 0.0 {
-                    let (ka, kb) = pair_key(&a.name, &b.name);
-                    let d = found.entry((ka.to_string(), kb.to_string())).or_insert(0.0);
-                    *d = d.max(-c.dist);
-                }
+            if let Ok(Some(c)) = query::contact(&pi, a.shape.as_ref(), &pj, b.shape.as_ref(), 0.0)
+                && c.dist <= 0.0
+            {
+                let (ka, kb) = pair_key(&a.name, &b.name);
+                let d = found.entry((ka.to_string(), kb.to_string())).or_insert(0.0);
+                *d = d.max(-c.dist);
             }
         }
         let mut out: Vec<Contact> = found.into_iter().map(|((a, b), depth)| Contact { a, b, depth }).collect();

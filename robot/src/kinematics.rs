@@ -187,7 +187,7 @@ impl Chain {
                         return Err(format!("{} arm: more than {DOF} revolute joints", arm.side));
                     }
                     let a = Vector3::from(axis);
-                    if !((a.norm() - 1.0).abs() < 1e-6) {
+                    if !a.norm().is_finite() || (a.norm() - 1.0).abs() >= 1e-6 {
                         return Err(format!("joint `{}`: axis must be a unit vector", link.joint.name));
                     }
                     let Limits { lower: lo, upper: hi, velocity: v, effort: e } = limits;
@@ -304,6 +304,7 @@ impl Chain {
     }
 
     /// The joints within `margin` radians of a limit.
+    #[allow(clippy::needless_range_loop)] // four arrays share the index
     pub fn near_limits(&self, q: &Joints, margin: f64) -> Vec<NearLimit> {
         let mut out = Vec::new();
         for i in 0..DOF {
@@ -319,6 +320,7 @@ impl Chain {
 
     /// The frames after each joint (z along the joint's axis), in `base`.
     #[inline]
+    #[allow(clippy::needless_range_loop)] // q, pre and frames share the index
     pub fn joint_frames(&self, q: &Joints) -> [Frame; DOF] {
         let mut frames = [Frame::identity(); DOF];
         let mut f = Frame::identity();
@@ -332,6 +334,7 @@ impl Chain {
 
     /// Gripper frame (tip plus tool offset) in `base`, as a [`Frame`].
     #[inline]
+    #[allow(clippy::needless_range_loop)] // q and pre share the index
     pub fn fk_frame(&self, q: &Joints) -> Frame {
         let mut f = Frame::identity();
         for i in 0..DOF {

@@ -103,6 +103,25 @@ impl Robot {
         })
     }
 
+    /// The robot a workcell names, with the workcell's tool offset. With the workcell file's path the description
+    /// is read relative to it (`strategies/workcell.ron` names `../robot/baxter.ron`); without one, or when that
+    /// file names the committed Baxter description that cannot be found (an installed binary), the built-in Baxter
+    /// is used.
+    pub fn for_workcell(cell: &Workcell, workcell_path: Option<&Path>) -> Result<Robot, RobotError> {
+        let robot = match workcell_path.and_then(|p| p.parent()) {
+            Some(dir) => {
+                let path = dir.join(&cell.robot.description);
+                let builtin = cell.robot.description.file_name() == Some(std::ffi::OsStr::new("baxter.ron"));
+                if !path.exists() && builtin { Robot::baxter() } else { Robot::load(&path)? }
+            }
+            None => Robot::baxter(),
+        };
+        robot.with_tool_offset(cell.robot.tool_offset).map_err(|message| RobotError::Invalid {
+            path: workcell_path.map(Path::to_path_buf).unwrap_or_default(),
+            message,
+        })
+    }
+
     /// The description it was built from.
     pub fn description(&self) -> &RobotDescription {
         &self.description
@@ -119,5 +138,36 @@ impl Robot {
     /// The tool offset in use, metres.
     pub fn tool_offset(&self) -> f64 {
         self.description.tool_offset
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_workcell_names_the_builtin_robot() {
+        let cell = Workcell::default_lab();
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../strategies/workcell.ron");
+        let robot = Robot::for_workcell(&cell, Some(&path)).unwrap();
+        assert_eq!(robot.description(), Robot::baxter().description());
+        assert_eq!(Robot::for_workcell(&cell, None).unwrap().tool_offset(), 0.1577);
+        let mut other = cell.clone();
+        other.robot.description = "missing.ron".into();
+        assert!(matches!(Robot::for_workcell(&other, Some(&path)), Err(RobotError::Io { .. })));
+    }
+
+    #[test]
+    fn a_user_file_is_loaded_and_checked() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("r.ron");
+        std::fs::write(&p, BAXTER_RON.replace("tool_offset: 0.1577", "tool_offset: 0.12")).unwrap();
+        assert_eq!(Robot::load(&p).unwrap().tool_offset(), 0.12);
+        std::fs::write(&p, BAXTER_RON.replace("tool_offset: 0.1577", "tool_offset: -1.0")).unwrap();
+        let e = Robot::load(&p).unwrap_err().to_string();
+        assert!(e.contains("r.ron") && e.contains("tool_offset"), "{e}");
+        let standard = Robot::baxter().with_tool_offset(STANDARD_FINGERS_OFFSET).unwrap();
+        let (a, b) = (Robot::baxter().arm(Arm::Left).fk(&[0.0; DOF]), standard.arm(Arm::Left).fk(&[0.0; DOF]));
+        assert!(((a.translation.vector - b.translation.vector).norm() - 0.0377).abs() < 1e-9);
     }
 }

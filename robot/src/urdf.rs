@@ -127,7 +127,7 @@ pub enum UrdfError {
         message: String,
     },
     /// Well-formed XML, not a usable URDF.
-    #[error("{path}:{line}: {message}")]
+    #[error("{}{}: {message}", path.display(), if *line > 0 { format!(":{line}") } else { String::new() })]
     Invalid {
         /// The file.
         path: PathBuf,
@@ -653,14 +653,11 @@ mod tests {
 
     #[test]
     fn a_missing_joint_leaves_the_tip_off_the_base() {
-        let text = mini(
-            &chain_joints().replace("j_d", "j_d").replace(r#"<parent link="left_c"/>"#, r#"<parent link="left_c"/>"#),
-        );
-        let broken = text.replacen(r#"<joint name="j_d""#, r#"<jointx name="j_d""#, 1).replacen(
-            "</joint><joint name=\"j_e\"",
-            "</jointx><joint name=\"j_e\"",
-            1,
-        );
+        // Drop joint j_d: left_d has no parent, so left_hand's chain ends there instead of at base.
+        let joints = chain_joints();
+        let start = joints.find(r#"<joint name="j_d""#).unwrap();
+        let end = start + joints[start..].find("</joint>").unwrap() + "</joint>".len();
+        let broken = mini(&format!("{}{}", &joints[..start], &joints[end..]));
         let e = err(&broken);
         assert!(e.contains("not below the base") && e.contains("left_d"), "{e}");
     }

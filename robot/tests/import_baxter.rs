@@ -1,5 +1,8 @@
 //! The committed `robot/baxter.ron` is what `drape robot import-urdf` makes of Baxter's URDF, number for number.
 
+// The URDF's own literals (1.57079632679, 0.7854) are what must survive, not the exact constants.
+#![allow(clippy::approx_constant)]
+
 mod common;
 
 use std::path::Path;

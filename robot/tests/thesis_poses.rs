@@ -43,7 +43,10 @@ fn rows(shared: &Path) -> Vec<Row> {
 }
 
 /// Solves every pose with `robot`; returns (reached, failures as text, solutions per row).
-fn solve_all(robot: &Robot, rows: &[Row]) -> (usize, Vec<String>, Vec<Option<[[f64; 7]; 2]>>) {
+/// Poses reached, failures as text, both arms' joints per fully reached row.
+type Solved = (usize, Vec<String>, Vec<Option<[[f64; 7]; 2]>>);
+
+fn solve_all(robot: &Robot, rows: &[Row]) -> Solved {
     let opts = IkOptions { max_restarts: 1000, ..IkOptions::default() };
     let mut reached = 0;
     let mut failures = Vec::new();
