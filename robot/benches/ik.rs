@@ -2,7 +2,8 @@
 //! seed; random solver seeds), drape's solver beside the `k` crate's Jacobian IK on the same poses and the same
 //! chain data, plus FK, Jacobian and collision-check timings. Prints figures; one core, no threads.
 //!
-//! `DRAPE_IK_POSES=N` changes the number of poses (e.g. for a quick look).
+//! `DRAPE_IK_POSES=N` changes the number of poses (e.g. for a quick look); `DRAPE_IK_ITERS=N` the solver's
+//! iterations per attempt (for tuning).
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -96,10 +97,14 @@ fn main() {
 
     // drape, from a random seed with seeded restarts.
     let mut st = Stats { name: "drape (DLS + restarts)".into(), solved: 0, times_us: Vec::with_capacity(n) };
+    let iters: Option<u32> = std::env::var("DRAPE_IK_ITERS").ok().and_then(|s| s.parse().ok());
     let mut restarts = 0u64;
     let mut iterations = 0u64;
     for (i, (goal, seed)) in goals.iter().zip(&seeds).enumerate() {
-        let opts = IkOptions { rng_seed: i as u64, ..IkOptions::default() };
+        let mut opts = IkOptions { rng_seed: i as u64, ..IkOptions::default() };
+        if let Some(n) = iters {
+            opts.max_iterations = n;
+        }
         let t = Instant::now();
         let r = chain.solve_ik(&IkTarget::full(*goal), seed, &opts);
         st.times_us.push(t.elapsed().as_secs_f64() * 1e6);

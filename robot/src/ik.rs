@@ -75,7 +75,7 @@ impl Default for IkOptions {
             position_tolerance: 1e-4,
             rotation_tolerance: 0.1f64.to_radians(),
             max_restarts: 200,
-            max_iterations: 80,
+            max_iterations: 40,
             rng_seed: 0,
             closest_to_seed: false,
         }
@@ -288,7 +288,7 @@ impl Chain {
                     jw[(k, c)] *= ROT_WEIGHT;
                 }
             }
-            let lambda = 0.5 * cost + DAMPING;
+            let lambda = 0.1 * cost + DAMPING;
             let mut dq = dls_step(&jw, &r.e, lambda);
             // Active set: a joint at a limit that the step pushes further out is frozen and the step re-solved.
             let mut frozen = false;
