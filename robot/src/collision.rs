@@ -67,6 +67,10 @@ struct Entry {
     local: Frame,
     shape: SharedShape,
     radius: f64,
+    /// Bounding capsule: half of its segment in the local frame, and its radius (tighter than the sphere for
+    /// long cylinders and boxes).
+    half_axis: Vector3<f64>,
+    cap_radius: f64,
 }
 
 /// The collision model of a robot in a workcell, ready to query; cheap to clone and share across threads.
@@ -104,13 +108,63 @@ fn shape_of(g: &Geometry) -> (SharedShape, Frame) {
 fn entry(c: &Collider, group: Group, carrier_local: &Frame) -> Entry {
     let (shape, fix) = shape_of(&c.geometry);
     let origin = Frame::from_isometry(&c.origin.isometry());
+    // In the shape's own (parry) frame: cylinders along y, capsules along z, boxes along their longest side.
+    let (half_axis, cap_radius) = match c.geometry {
+        Geometry::Sphere { radius } => (Vector3::zeros(), radius),
+        Geometry::Cylinder { radius, length } => (Vector3::new(0.0, length / 2.0, 0.0), radius),
+        Geometry::Capsule { radius, length } => (Vector3::new(0.0, 0.0, length / 2.0), radius),
+        Geometry::Box { size } => {
+            let k = (0..3).max_by(|&a, &b| size[a].total_cmp(&size[b])).unwrap_or(0);
+            let mut h = Vector3::zeros();
+            h[k] = size[k] / 2.0;
+            let rest: f64 = (0..3).filter(|&i| i != k).map(|i| size[i] * size[i] / 4.0).sum();
+            (h, rest.sqrt())
+        }
+    };
     Entry {
         name: c.name.clone(),
         group,
         local: carrier_local.mul(&origin).mul(&fix),
         shape,
         radius: c.geometry.bounding_radius(),
+        half_axis,
+        cap_radius,
     }
+}
+
+/// Squared distance between segments `c1 +- h1` and `c2 +- h2` (Ericson, Real-Time Collision Detection 5.1.9).
+fn segment_distance_sq(c1: &Vector3<f64>, h1: &Vector3<f64>, c2: &Vector3<f64>, h2: &Vector3<f64>) -> f64 {
+    let p1 = c1 - h1;
+    let p2 = c2 - h2;
+    let d1 = 2.0 * h1;
+    let d2 = 2.0 * h2;
+    let r = p1 - p2;
+    let (a, e, f) = (d1.norm_squared(), d2.norm_squared(), d2.dot(&r));
+    let eps = 1e-12;
+    let (s, t) = if a <= eps && e <= eps {
+        (0.0, 0.0)
+    } else if a <= eps {
+        (0.0, (f / e).clamp(0.0, 1.0))
+    } else {
+        let c = d1.dot(&r);
+        if e <= eps {
+            ((-c / a).clamp(0.0, 1.0), 0.0)
+        } else {
+            let b = d1.dot(&d2);
+            let denom = a * e - b * b;
+            let mut s = if denom > eps { ((b * f - c * e) / denom).clamp(0.0, 1.0) } else { 0.0 };
+            let mut t = (b * s + f) / e;
+            if t < 0.0 {
+                t = 0.0;
+                s = (-c / a).clamp(0.0, 1.0);
+            } else if t > 1.0 {
+                t = 1.0;
+                s = ((b - c) / a).clamp(0.0, 1.0);
+            }
+            (s, t)
+        }
+    };
+    (p1 + d1 * s - (p2 + d2 * t)).norm_squared()
 }
 
 fn pair_key<'a>(a: &'a str, b: &'a str) -> (&'a str, &'a str) {
@@ -217,8 +271,14 @@ impl CollisionModel {
     fn candidates<'a>(&'a self, frames: &'a [Frame], margin: f64) -> impl Iterator<Item = (usize, usize)> + 'a {
         self.pairs.iter().filter_map(move |&(i, j)| {
             let (i, j) = (i as usize, j as usize);
-            let r = self.entries[i].radius + self.entries[j].radius + margin;
-            ((frames[i].p - frames[j].p).norm_squared() <= r * r).then_some((i, j))
+            let (a, b) = (&self.entries[i], &self.entries[j]);
+            let r = a.radius + b.radius + margin;
+            if (frames[i].p - frames[j].p).norm_squared() > r * r {
+                return None;
+            }
+            let rc = a.cap_radius + b.cap_radius + margin;
+            let (ha, hb) = (frames[i].r * a.half_axis, frames[j].r * b.half_axis);
+            (segment_distance_sq(&frames[i].p, &ha, &frames[j].p, &hb) <= rc * rc).then_some((i, j))
         })
     }
 
@@ -506,6 +566,42 @@ mod tests {
         assert!(p.a == "table" || p.b == "table", "{p:?}");
         assert!(p.distance > 0.03 && p.distance < 0.06, "{p:?}");
         assert!(model.min_distance(&ql, &r, 0.01).is_none());
+    }
+
+    #[test]
+    fn segment_distances() {
+        let z = Vector3::zeros();
+        let x = Vector3::x();
+        // Parallel, one unit apart.
+        assert!((segment_distance_sq(&z, &x, &Vector3::new(0.0, 1.0, 0.0), &x) - 1.0).abs() < 1e-12);
+        // Crossing.
+        assert!(segment_distance_sq(&z, &x, &z, &Vector3::y()) < 1e-12);
+        // End to end along a line: gap of 1 between [-1, 1] and [2, 4].
+        assert!((segment_distance_sq(&z, &x, &Vector3::new(3.0, 0.0, 0.0), &x) - 1.0).abs() < 1e-12);
+        // Points.
+        assert!((segment_distance_sq(&z, &z, &Vector3::new(0.0, 0.0, 2.0), &z) - 4.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bounding_capsules_hold_their_shapes() {
+        // Every corner of a box and every rim point of a cylinder lies inside its bounding capsule.
+        let robot = Robot::baxter();
+        let model = CollisionModel::new(&robot);
+        for e in &model.entries {
+            let aabb = e.shape.compute_local_aabb();
+            let mut inside_points = 0;
+            let n = 8;
+            for (a, b, c) in (0..=n).flat_map(|a| (0..=n).flat_map(move |b| (0..=n).map(move |c| (a, b, c)))) {
+                let t = Vector3::new(a as f64, b as f64, c as f64) / n as f64;
+                let p = aabb.mins.coords + (aabb.maxs.coords - aabb.mins.coords).component_mul(&t);
+                if e.shape.as_ref().contains_local_point(&p.into()) {
+                    inside_points += 1;
+                    let d = segment_distance_sq(&Vector3::zeros(), &e.half_axis, &p, &Vector3::zeros()).sqrt();
+                    assert!(d <= e.cap_radius + 1e-9, "{}: point {p:?} at {d} > {}", e.name, e.cap_radius);
+                }
+            }
+            assert!(inside_points > 0, "{}", e.name);
+        }
     }
 
     #[test]
