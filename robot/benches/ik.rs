@@ -12,6 +12,21 @@ use drape_robot::rng::SplitMix64;
 use drape_robot::{Arm, Chain, CollisionModel, DOF, IkOptions, IkTarget, JointKind, Joints, Robot, Workcell};
 
 const POS_TOL: f64 = 1e-4;
+
+/// This thread's time on a CPU so far, ns (Linux `/proc/thread-self/schedstat`): on a shared, loaded machine the
+/// wall clock also counts time spent waiting for a core, this does not.
+fn cpu_ns() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    s.split_whitespace().next()?.parse().ok()
+}
+
+/// Mean on-CPU microseconds per item between two `cpu_ns` readings.
+fn cpu_us(start: Option<u64>, n: usize) -> String {
+    match (start, cpu_ns()) {
+        (Some(a), Some(b)) => format!("{:.2} us", (b - a) as f64 / 1e3 / n as f64),
+        _ => "n/a".into(),
+    }
+}
 const ROT_TOL_DEG: f64 = 0.1;
 
 fn random_q(chain: &Chain, rng: &mut SplitMix64) -> Joints {
@@ -29,6 +44,7 @@ struct Stats {
     name: String,
     solved: usize,
     times_us: Vec<f64>,
+    cpu: String,
 }
 
 impl Stats {
@@ -38,13 +54,15 @@ impl Stats {
         let median = self.times_us[self.times_us.len() / 2];
         let p99 = self.times_us[(self.times_us.len() * 99) / 100];
         println!(
-            "{:<34} solved {:>5}/{n} = {:>7.3}%   mean {:>9.2} us   median {:>8.2} us   p99 {:>9.2} us",
+            "{:<34} solved {:>5}/{n} = {:>7.3}%   mean {:>9.2} us   median {:>8.2} us   p99 {:>9.2} us   \
+             mean on-CPU {}",
             self.name,
             self.solved,
             100.0 * self.solved as f64 / n as f64,
             mean,
             median,
-            p99
+            p99,
+            self.cpu
         );
     }
 }
@@ -96,10 +114,12 @@ fn main() {
     println!("Baxter {side} arm, {n} random reachable poses, tolerance {POS_TOL} m / {ROT_TOL_DEG} deg, random seeds");
 
     // drape, from a random seed with seeded restarts.
-    let mut st = Stats { name: "drape (DLS + restarts)".into(), solved: 0, times_us: Vec::with_capacity(n) };
+    let mut st =
+        Stats { name: "drape (DLS + restarts)".into(), solved: 0, times_us: Vec::with_capacity(n), cpu: String::new() };
     let iters: Option<u32> = std::env::var("DRAPE_IK_ITERS").ok().and_then(|s| s.parse().ok());
     let mut restarts = 0u64;
     let mut iterations = 0u64;
+    let c0 = cpu_ns();
     for (i, (goal, seed)) in goals.iter().zip(&seeds).enumerate() {
         let mut opts = IkOptions { rng_seed: i as u64, ..IkOptions::default() };
         if let Some(n) = iters {
@@ -116,6 +136,7 @@ fn main() {
             iterations += s.iterations as u64;
         }
     }
+    st.cpu = cpu_us(c0, n);
     st.print(n);
     println!(
         "{:<34} {:.3} restarts and {:.1} iterations per solved pose",
@@ -125,7 +146,12 @@ fn main() {
     );
 
     // drape, seeded near the answer (a path's previous waypoint): the compiler's common case.
-    let mut st2 = Stats { name: "drape, seed 0.02 rad from answer".into(), solved: 0, times_us: Vec::with_capacity(n) };
+    let mut st2 = Stats {
+        name: "drape, seed 0.02 rad from answer".into(),
+        solved: 0,
+        times_us: Vec::with_capacity(n),
+        cpu: String::new(),
+    };
     let mut rng2 = SplitMix64::new(7);
     let mut near = Vec::with_capacity(n);
     let mut rng3 = SplitMix64::new(20_240_601);
@@ -135,6 +161,7 @@ fn main() {
         near.push(s);
     }
     let opts = IkOptions { closest_to_seed: true, ..IkOptions::default() };
+    let c0 = cpu_ns();
     for (goal, seed) in goals.iter().zip(&near) {
         let t = Instant::now();
         let r = chain.solve_ik(&IkTarget::full(*goal), seed, &opts);
@@ -143,6 +170,7 @@ fn main() {
             st2.solved += 1;
         }
     }
+    st2.cpu = cpu_us(c0, n);
     st2.print(n);
 
     // k's Jacobian IK on the same poses and seeds.
@@ -160,7 +188,13 @@ fn main() {
         assert!(d < 1e-9, "k's chain differs from drape's by {d} m");
     }
     let solver = k::JacobianIkSolver::new(POS_TOL, ROT_TOL_DEG.to_radians(), 0.5, 100);
-    let mut sk = Stats { name: "k 0.32 JacobianIkSolver".into(), solved: 0, times_us: Vec::with_capacity(n) };
+    let mut sk = Stats {
+        name: "k 0.32 JacobianIkSolver".into(),
+        solved: 0,
+        times_us: Vec::with_capacity(n),
+        cpu: String::new(),
+    };
+    let c0 = cpu_ns();
     for (goal, seed) in goals.iter().zip(&seeds) {
         use k::InverseKinematicsSolver;
         use k::nalgebra as kna;
@@ -185,11 +219,13 @@ fn main() {
             }
         }
     }
+    sk.cpu = cpu_us(c0, n);
     sk.print(n);
 
     // Primitive timings.
     let qs: Vec<Joints> = (0..10_000).map(|_| random_q(chain, &mut rng)).collect();
     let reps = 20;
+    let c0 = cpu_ns();
     let t = Instant::now();
     for _ in 0..reps {
         for q in &qs {
@@ -197,6 +233,8 @@ fn main() {
         }
     }
     let fk_ns = t.elapsed().as_secs_f64() * 1e9 / (reps * qs.len()) as f64;
+    let fk_cpu = cpu_us(c0, reps * qs.len());
+    let c0 = cpu_ns();
     let t = Instant::now();
     for _ in 0..reps {
         for q in &qs {
@@ -204,14 +242,16 @@ fn main() {
         }
     }
     let jac_ns = t.elapsed().as_secs_f64() * 1e9 / (reps * qs.len()) as f64;
-    println!("FK (gripper frame)                 {fk_ns:>8.1} ns");
-    println!("FK + geometric Jacobian (6x{DOF})     {jac_ns:>8.1} ns");
+    let jac_cpu = cpu_us(c0, reps * qs.len());
+    println!("FK (gripper frame)                 {fk_ns:>8.1} ns wall, on-CPU {fk_cpu}");
+    println!("FK + geometric Jacobian (6x{DOF})     {jac_ns:>8.1} ns wall, on-CPU {jac_cpu}");
 
     let model = CollisionModel::with_workcell(&robot, &Workcell::default_lab());
     let right = robot.arm(Arm::Right);
     let pairs: Vec<(Joints, Joints)> =
         (0..2000).map(|_| (random_q(chain, &mut rng), random_q(right, &mut rng))).collect();
     let mut colliding = 0;
+    let c0 = cpu_ns();
     let t = Instant::now();
     for (l, r) in &pairs {
         if !model.colliding_pairs(l, r).is_empty() {
@@ -219,6 +259,7 @@ fn main() {
         }
     }
     let full_us = t.elapsed().as_secs_f64() * 1e6 / pairs.len() as f64;
+    let full_cpu = cpu_us(c0, pairs.len());
     let t = Instant::now();
     for (l, r) in &pairs {
         black_box(model.in_collision(l, r));
@@ -232,17 +273,20 @@ fn main() {
     // Realistic poses: both arms in front of the robot, over the table.
     let home: (Joints, Joints) =
         ([-0.08, -1.0, -1.19, 1.94, 0.67, 1.03, -0.5], [0.08, -1.0, 1.19, 1.94, -0.67, 1.03, 0.5]);
+    let c0 = cpu_ns();
     let t = Instant::now();
     for _ in 0..2000 {
         black_box(model.colliding_pairs(black_box(&home.0), black_box(&home.1)));
     }
     let home_us = t.elapsed().as_secs_f64() * 1e6 / 2000.0;
+    let home_cpu = cpu_us(c0, 2000);
     println!(
-        "collision, all pairs ({} pairs)   {full_us:>8.2} us per check at random joints ({colliding}/{} colliding)",
+        "collision, all pairs ({} pairs)   {full_us:>8.2} us per check at random joints ({colliding}/{} colliding), \
+         on-CPU {full_cpu}",
         model.pair_count(),
         pairs.len()
     );
-    println!("collision, all pairs, untucked pose  {home_us:>8.2} us");
+    println!("collision, all pairs, untucked pose  {home_us:>8.2} us, on-CPU {home_cpu}");
     println!("collision, any (early exit)        {any_us:>8.2} us");
     println!("min_distance, 2 cm margin          {md_us:>8.2} us");
 }
