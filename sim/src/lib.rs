@@ -1,2 +1,13 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
+
+pub mod coverage;
+mod error;
+pub mod garment;
+pub mod physics;
+pub mod segments;
+
+pub use error::SimError;
+pub use garment::{Dimensions, Fabric, GarmentMesh, GarmentSpec, Layer};
+pub use physics::{SimSettings, World};
+pub use segments::{Segment, Segments};

@@ -1,0 +1,640 @@
+//! Garment models: dimensions, fabrics, the four instances of each shape, and their cloth meshes.
+//!
+//! Every garment is meshed in its *pattern frame*: the flat garment lies in the x-z plane centred on
+//! the origin, x across the garment (the wearer's right is -x), z from the hem (-z) to the shoulders
+//! or the waist (+z); sewn garments have a front panel and a back panel that coincide at rest and
+//! share the vertices of their seams. *Flat coordinates* `[u, v]` are metres from the lower-left
+//! corner of the flat garment's bounding box (`u = x - x_min`, `v = z - z_min`).
+//!
+//! Towels are one layer ([`GridBuilder`]); t-shirts, shirts and sweaters use rapier-cloth-core's
+//! parametric [`TShirtPattern`] (sewn, round neck, open hem and cuffs); jeans are meshed here in
+//! the same way (two straight legs, open waist and leg hems, sewn side seams, inseams and crotch).
+
+use std::collections::BTreeMap;
+
+use drape_core::Shape;
+pub use drape_perception::dataset::WeightClass;
+use rapier_cloth_core::garment::{GarmentLayers, Layer as PatternLayer, NeckShape, SeamJoin, TShirtPattern};
+use rapier_cloth_core::{ClothMaterial, ClothMesh, GridBuilder, Vec3};
+use serde::{Deserialize, Serialize};
+
+use crate::SimError;
+
+/// Which panel a vertex belongs to. Seam vertices belong to both panels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Layer {
+    /// The front panel (the top one when the garment lies face up); a towel's only layer.
+    Front,
+    /// The back panel.
+    Back,
+    /// A seam vertex shared by both panels.
+    Seam,
+}
+
+/// The material of a garment: what the cloth solver needs, in SI units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Fabric {
+    /// Mass per area of one layer, kg/m².
+    pub surface_density: f64,
+    /// XPBD stretch compliance of the mesh edges; 0 keeps edges inextensible (the solver then adds
+    /// long-range tethers to the grasped vertices, which keeps a hanging garment from sagging).
+    pub stretch_compliance: f64,
+    /// XPBD bend compliance of the mesh hinges: larger is softer (discrete, tuned for the spacing).
+    pub bend_compliance: f64,
+    /// Air damping of the cloth's velocity, 1/s.
+    pub damping: f64,
+    /// Coulomb friction coefficient of the fabric (combined with the table's).
+    pub friction: f64,
+}
+
+impl Fabric {
+    fn validate(&self) -> Result<(), String> {
+        let ok = |v: f64| v.is_finite() && v >= 0.0;
+        if !(self.surface_density.is_finite() && self.surface_density > 0.0) {
+            return Err(format!("surface_density {} kg/m² must be positive", self.surface_density));
+        }
+        for (v, name) in [
+            (self.stretch_compliance, "stretch_compliance"),
+            (self.bend_compliance, "bend_compliance"),
+            (self.damping, "damping"),
+            (self.friction, "friction"),
+        ] {
+            if !ok(v) {
+                return Err(format!("{name} {v} must be finite and >= 0"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The flat dimensions of a garment, metres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Dimensions {
+    /// A rectangle: `width` across (x), `length` along (z).
+    Towel {
+        /// Width, along x.
+        width: f64,
+        /// Length, along z.
+        length: f64,
+    },
+    /// A t-shirt, shirt or sweater: a body with two straight sleeves at the top.
+    Top {
+        /// Body width (side seam to side seam).
+        body_width: f64,
+        /// Body length (hem to shoulder line).
+        body_length: f64,
+        /// Sleeve length beyond the body's side.
+        sleeve_length: f64,
+        /// Sleeve width (depth below the shoulder line).
+        sleeve_width: f64,
+        /// Neck opening width.
+        neck_width: f64,
+        /// Neckline depth on the front panel.
+        neck_depth_front: f64,
+        /// Neckline depth on the back panel.
+        neck_depth_back: f64,
+    },
+    /// Jeans: a seat `waist_width` wide and `rise` deep over two straight legs.
+    Jeans {
+        /// Flat width at the waist (half the waist circumference).
+        waist_width: f64,
+        /// Outseam length, waist to hem.
+        length: f64,
+        /// Rise: waist to crotch.
+        rise: f64,
+        /// Flat width of one leg.
+        leg_width: f64,
+    },
+}
+
+/// One garment of the catalogue: what it is, its size and its fabric.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GarmentSpec {
+    /// The shape class.
+    pub shape: Shape,
+    /// Instance 1..=4 (the cross-validation fold key of the datasets).
+    pub instance: u8,
+    /// A human description.
+    pub name: String,
+    /// Flat dimensions.
+    pub dimensions: Dimensions,
+    /// Material.
+    pub fabric: Fabric,
+    /// Mesh cell size, metres: smaller is finer and slower.
+    pub spacing: f64,
+}
+
+/// Masses above which a garment is medium and heavy, kg (the thesis's three visually perceived
+/// weight levels; the thesis does not publish its thresholds).
+pub const WEIGHT_THRESHOLDS: [f64; 2] = [0.2, 0.4];
+
+const fn fabric(surface_density: f64, bend_compliance: f64, damping: f64, friction: f64) -> Fabric {
+    Fabric { surface_density, stretch_compliance: 0.0, bend_compliance, damping, friction }
+}
+
+impl GarmentSpec {
+    /// The four instances of `shape`, as the thesis's 20 garments (ch. 4.3.2, 7.3.6): different sizes
+    /// and materials of one shape. Towels and t-shirts are cotton, shirts a light polymer weave,
+    /// sweaters a heavier, softer acrylic knit, jeans heavy, stiff denim.
+    pub fn catalogue(shape: Shape) -> Vec<GarmentSpec> {
+        let spec = |instance: u8, name: &str, dimensions: Dimensions, fabric: Fabric, spacing: f64| GarmentSpec {
+            shape,
+            instance,
+            name: name.to_string(),
+            dimensions,
+            fabric,
+            spacing,
+        };
+        let top = |bw: f64, bl: f64, sl: f64, sw: f64, nw: f64, nf: f64| Dimensions::Top {
+            body_width: bw,
+            body_length: bl,
+            sleeve_length: sl,
+            sleeve_width: sw,
+            neck_width: nw,
+            neck_depth_front: nf,
+            neck_depth_back: 0.025,
+        };
+        let jeans =
+            |w: f64, l: f64, r: f64, leg: f64| Dimensions::Jeans { waist_width: w, length: l, rise: r, leg_width: leg };
+        match shape {
+            Shape::Towel => vec![
+                spec(1, "cotton terry hand towel", Dimensions::Towel { width: 0.40, length: 0.60 }, fabric(0.42, 2.0e-4, 0.8, 0.6), 0.03),
+                spec(2, "flat-weave kitchen towel", Dimensions::Towel { width: 0.45, length: 0.70 }, fabric(0.20, 4.0e-4, 0.9, 0.5), 0.03),
+                spec(3, "thick terry hand towel", Dimensions::Towel { width: 0.50, length: 0.80 }, fabric(0.50, 1.5e-4, 0.8, 0.6), 0.03),
+                spec(4, "terry guest towel", Dimensions::Towel { width: 0.30, length: 0.50 }, fabric(0.38, 2.0e-4, 0.8, 0.6), 0.03),
+            ],
+            Shape::Tshirt => vec![
+                spec(1, "cotton jersey t-shirt, size S", top(0.46, 0.66, 0.18, 0.18, 0.16, 0.08), fabric(0.16, 4.0e-4, 0.9, 0.5), 0.035),
+                spec(2, "cotton jersey t-shirt, size M", top(0.50, 0.70, 0.20, 0.19, 0.17, 0.09), fabric(0.17, 4.0e-4, 0.9, 0.5), 0.035),
+                spec(3, "cotton jersey t-shirt, size L", top(0.54, 0.74, 0.21, 0.21, 0.18, 0.09), fabric(0.19, 3.0e-4, 0.9, 0.5), 0.035),
+                spec(4, "heavy cotton t-shirt, size XL", top(0.58, 0.78, 0.23, 0.22, 0.19, 0.10), fabric(0.21, 2.5e-4, 0.9, 0.5), 0.035),
+            ],
+            Shape::Shirt => vec![
+                spec(1, "poplin shirt, size S", top(0.50, 0.72, 0.56, 0.22, 0.16, 0.06), fabric(0.15, 1.5e-4, 1.0, 0.4), 0.04),
+                spec(2, "poplin shirt, size M", top(0.54, 0.75, 0.58, 0.23, 0.17, 0.06), fabric(0.15, 1.5e-4, 1.0, 0.4), 0.04),
+                spec(3, "oxford shirt, size L", top(0.58, 0.78, 0.60, 0.24, 0.17, 0.07), fabric(0.17, 1.2e-4, 1.0, 0.45), 0.04),
+                spec(4, "twill shirt, size XL", top(0.62, 0.80, 0.62, 0.25, 0.18, 0.07), fabric(0.17, 1.0e-4, 1.0, 0.45), 0.04),
+            ],
+            Shape::Sweater => vec![
+                spec(1, "acrylic knit sweater, size S", top(0.50, 0.62, 0.50, 0.20, 0.18, 0.07), fabric(0.30, 1.0e-3, 0.9, 0.6), 0.04),
+                spec(2, "acrylic knit sweater, size M", top(0.54, 0.64, 0.52, 0.21, 0.18, 0.07), fabric(0.32, 1.0e-3, 0.9, 0.6), 0.04),
+                spec(3, "acrylic-nylon sweater, size L", top(0.56, 0.66, 0.54, 0.22, 0.19, 0.08), fabric(0.35, 8.0e-4, 0.9, 0.6), 0.04),
+                spec(4, "chunky knit sweater, size XL", top(0.60, 0.68, 0.56, 0.23, 0.20, 0.08), fabric(0.38, 1.2e-3, 0.9, 0.6), 0.04),
+            ],
+            Shape::Jeans => vec![
+                spec(1, "stretch denim jeans, W28", jeans(0.38, 0.96, 0.25, 0.17), fabric(0.50, 3.0e-5, 1.0, 0.6), 0.04),
+                spec(2, "denim jeans, W30", jeans(0.40, 1.00, 0.26, 0.18), fabric(0.55, 2.0e-5, 1.0, 0.6), 0.04),
+                spec(3, "denim jeans, W32", jeans(0.42, 1.04, 0.27, 0.19), fabric(0.60, 2.0e-5, 1.0, 0.6), 0.04),
+                spec(4, "heavy raw denim jeans, W34", jeans(0.44, 1.06, 0.28, 0.20), fabric(0.62, 1.5e-5, 1.0, 0.6), 0.04),
+            ],
+        }
+    }
+
+    /// Instance `instance` (1..=4) of `shape`.
+    pub fn get(shape: Shape, instance: u8) -> Result<GarmentSpec, SimError> {
+        GarmentSpec::catalogue(shape)
+            .into_iter()
+            .find(|g| g.instance == instance)
+            .ok_or(SimError::UnknownInstance { shape, instance })
+    }
+
+    /// `shape/instance`, for messages and file names.
+    pub fn id(&self) -> String {
+        format!("{}/{}", self.shape, self.instance)
+    }
+
+    fn invalid(&self, message: impl Into<String>) -> SimError {
+        SimError::InvalidGarment { garment: self.id(), message: message.into() }
+    }
+
+    /// Checks the dimensions, the fabric and the spacing.
+    pub fn validate(&self) -> Result<(), SimError> {
+        self.fabric.validate().map_err(|m| self.invalid(m))?;
+        if !(self.spacing.is_finite() && (0.005..=0.2).contains(&self.spacing)) {
+            return Err(self.invalid(format!("spacing {} m must be between 0.005 and 0.2 m", self.spacing)));
+        }
+        let dims: Vec<f64> = match self.dimensions {
+            Dimensions::Towel { width, length } => vec![width, length],
+            Dimensions::Top {
+                body_width,
+                body_length,
+                sleeve_length,
+                sleeve_width,
+                neck_width,
+                neck_depth_front,
+                neck_depth_back,
+            } => vec![
+                body_width,
+                body_length,
+                sleeve_length,
+                sleeve_width,
+                neck_width,
+                neck_depth_front,
+                neck_depth_back,
+            ],
+            Dimensions::Jeans { waist_width, length, rise, leg_width } => vec![waist_width, length, rise, leg_width],
+        };
+        if let Some(d) = dims.iter().find(|d| !(d.is_finite() && **d > 0.0 && **d <= 3.0)) {
+            return Err(self.invalid(format!("dimension {d} m must be positive and at most 3 m")));
+        }
+        let matches = matches!(
+            (self.shape, self.dimensions),
+            (Shape::Towel, Dimensions::Towel { .. })
+                | (Shape::Tshirt | Shape::Shirt | Shape::Sweater, Dimensions::Top { .. })
+                | (Shape::Jeans, Dimensions::Jeans { .. })
+        );
+        if !matches {
+            return Err(self.invalid(format!("a {} needs {} dimensions", self.shape, expected_kind(self.shape))));
+        }
+        Ok(())
+    }
+
+    /// Meshes the garment.
+    pub fn build(&self) -> Result<GarmentMesh, SimError> {
+        self.validate()?;
+        let cloth_err = |e: rapier_cloth_core::ClothError| self.invalid(format!("cannot mesh: {e}"));
+        let (mesh, layers) = match self.dimensions {
+            Dimensions::Towel { width, length } => {
+                let nx = ((width / self.spacing).round() as usize).max(2) + 1;
+                let ny = ((length / self.spacing).round() as usize).max(2) + 1;
+                let mesh = GridBuilder::new(nx, ny)
+                    .size(width, length)
+                    .origin(Vec3::new(-width / 2.0, 0.0, -length / 2.0))
+                    .axes(Vec3::X, Vec3::Z)
+                    .build()
+                    .map_err(cloth_err)?;
+                let n = mesh.rest_positions().len();
+                (mesh, vec![Layer::Front; n])
+            }
+            Dimensions::Top {
+                body_width,
+                body_length,
+                sleeve_length,
+                sleeve_width,
+                neck_width,
+                neck_depth_front,
+                neck_depth_back,
+            } => {
+                let pattern = TShirtPattern {
+                    body_width,
+                    body_length,
+                    sleeve_length,
+                    sleeve_width,
+                    neck_width,
+                    neck_depth_front,
+                    neck_depth_back,
+                    spacing: self.spacing,
+                    layers: GarmentLayers::Sewn,
+                    seams: SeamJoin::Shared,
+                    neck: NeckShape::Round,
+                    // A sewn seam with its allowance bends less than the fabric.
+                    seam_stiffness: 2.0,
+                    ..TShirtPattern::default()
+                };
+                let garment = pattern.build().map_err(cloth_err)?;
+                let layers = garment
+                    .vertices()
+                    .iter()
+                    .map(|v| match v.layer {
+                        PatternLayer::Front => Layer::Front,
+                        PatternLayer::Back => Layer::Back,
+                        PatternLayer::Seam => Layer::Seam,
+                    })
+                    .collect();
+                (garment.into_mesh(), layers)
+            }
+            Dimensions::Jeans { waist_width, length, rise, leg_width } => {
+                jeans_mesh(waist_width, length, rise, leg_width, self.spacing).map_err(|m| self.invalid(m))?
+            }
+        };
+        GarmentMesh::new(self.clone(), mesh, layers)
+    }
+}
+
+fn expected_kind(shape: Shape) -> &'static str {
+    match shape {
+        Shape::Towel => "towel",
+        Shape::Jeans => "jeans",
+        _ => "top",
+    }
+}
+
+/// Jeans in the pattern frame: `W` columns by `L` rows of square cells; the legs occupy the rows
+/// below the crotch, the seat the `rise` rows above it. Front and back panels share the vertices of
+/// the side seams, inseams and crotch; the waist and the leg hems are open.
+fn jeans_mesh(
+    waist: f64,
+    length: f64,
+    rise: f64,
+    leg: f64,
+    s: f64,
+) -> Result<(ClothMesh, Vec<Layer>), String> {
+    let w = (waist / s).round() as i32;
+    let l = (length / s).round() as i32;
+    let r = (rise / s).round() as i32;
+    let mut g = (leg / s).round() as i32;
+    // The legs must not touch below the crotch: at least one empty column between them.
+    if 2 * g > w - 1 {
+        g = (w - 1) / 2;
+    }
+    if g < 2 || r < 2 || l - r < 2 || w > 4096 || l > 4096 {
+        return Err(format!(
+            "jeans need legs and a seat at least two cells wide: {w} x {l} cells, legs {g} cells, rise {r} rows at spacing {s} m"
+        ));
+    }
+    let crotch = l - r;
+    let cell = |i: i32, j: i32| -> bool {
+        if !(0..w).contains(&i) || !(0..l).contains(&j) {
+            return false;
+        }
+        j >= crotch || i < g || i >= w - g
+    };
+    let corner = |i: i32, j: i32| cell(i - 1, j - 1) || cell(i, j - 1) || cell(i - 1, j) || cell(i, j);
+    let boundary = |i: i32, j: i32| {
+        corner(i, j) && !(cell(i - 1, j - 1) && cell(i, j - 1) && cell(i - 1, j) && cell(i, j))
+    };
+    // Openings: the waist and the two hems, without the corners where seams end.
+    let open = |i: i32, j: i32| {
+        let waist = j == l && i > 0 && i < w;
+        let hem = j == 0 && ((i > 0 && i < g) || (i > w - g && i < w));
+        waist || hem
+    };
+    let seam = |i: i32, j: i32| boundary(i, j) && !open(i, j);
+
+    let rest = |i: i32, j: i32| Vec3::new(i as f64 * s - w as f64 * s / 2.0, 0.0, j as f64 * s - l as f64 * s / 2.0);
+    let mut positions = Vec::new();
+    let mut layers = Vec::new();
+    let mut front = BTreeMap::new();
+    let mut back = BTreeMap::new();
+    for j in 0..=l {
+        for i in 0..=w {
+            if corner(i, j) {
+                front.insert([i, j], positions.len() as u32);
+                positions.push(rest(i, j));
+                layers.push(if seam(i, j) { Layer::Seam } else { Layer::Front });
+            }
+        }
+    }
+    for j in 0..=l {
+        for i in 0..=w {
+            if corner(i, j) {
+                if seam(i, j) {
+                    back.insert([i, j], front[&[i, j]]);
+                } else {
+                    back.insert([i, j], positions.len() as u32);
+                    positions.push(rest(i, j));
+                    layers.push(Layer::Back);
+                }
+            }
+        }
+    }
+    let mut triangles = Vec::new();
+    for (panel, flip) in [(&front, false), (&back, true)] {
+        for j in 0..l {
+            for i in 0..w {
+                if !cell(i, j) {
+                    continue;
+                }
+                let (a, b, c, d) = (panel[&[i, j]], panel[&[i + 1, j]], panel[&[i, j + 1]], panel[&[i + 1, j + 1]]);
+                // A diagonal between two seam vertices would be shared by four triangles.
+                let other_diagonal = seam(i + 1, j) && seam(i, j + 1);
+                let tris = match (other_diagonal, flip) {
+                    (false, false) => [[a, c, b], [b, c, d]],
+                    (false, true) => [[a, b, c], [b, d, c]],
+                    (true, false) => [[a, c, d], [a, d, b]],
+                    (true, true) => [[a, d, c], [a, b, d]],
+                };
+                triangles.extend(tris);
+            }
+        }
+    }
+    let mesh = ClothMesh::new(positions, triangles).map_err(|e| format!("cannot mesh the jeans: {e}"))?;
+    Ok((mesh, layers))
+}
+
+/// A meshed garment: the cloth mesh plus where each vertex lies on the flat garment.
+#[derive(Debug, Clone)]
+pub struct GarmentMesh {
+    spec: GarmentSpec,
+    mesh: ClothMesh,
+    layers: Vec<Layer>,
+    flat: Vec<[f64; 2]>,
+    flat_size: [f64; 2],
+}
+
+impl GarmentMesh {
+    fn new(spec: GarmentSpec, mesh: ClothMesh, layers: Vec<Layer>) -> Result<GarmentMesh, SimError> {
+        let rest = mesh.rest_positions();
+        let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
+        for p in rest {
+            lo = [lo[0].min(p.x), lo[1].min(p.z)];
+            hi = [hi[0].max(p.x), hi[1].max(p.z)];
+        }
+        let flat = rest.iter().map(|p| [p.x - lo[0], p.z - lo[1]]).collect();
+        let flat_size = [hi[0] - lo[0], hi[1] - lo[1]];
+        if layers.len() != rest.len() {
+            return Err(SimError::InvalidGarment { garment: spec.id(), message: "vertex layers mismatch".into() });
+        }
+        Ok(GarmentMesh { spec, mesh, layers, flat, flat_size })
+    }
+
+    /// The garment this mesh models.
+    pub fn spec(&self) -> &GarmentSpec {
+        &self.spec
+    }
+
+    /// The cloth mesh (rest geometry in the pattern frame).
+    pub fn mesh(&self) -> &ClothMesh {
+        &self.mesh
+    }
+
+    /// The panel of each vertex.
+    pub fn layers(&self) -> &[Layer] {
+        &self.layers
+    }
+
+    /// Flat coordinates `[u, v]` of each vertex, metres from the flat bounding box's lower-left corner.
+    pub fn flat(&self) -> &[[f64; 2]] {
+        &self.flat
+    }
+
+    /// The flat garment's bounding box `[width, height]`, metres.
+    pub fn flat_size(&self) -> [f64; 2] {
+        self.flat_size
+    }
+
+    /// Number of vertices.
+    pub fn vertex_count(&self) -> usize {
+        self.flat.len()
+    }
+
+    /// Total mass, kg (all layers).
+    pub fn mass(&self) -> f64 {
+        self.mesh.area() * self.spec.fabric.surface_density
+    }
+
+    /// The visually perceived weight class of this garment (see [`WEIGHT_THRESHOLDS`]).
+    pub fn weight_class(&self) -> WeightClass {
+        let m = self.mass();
+        if m < WEIGHT_THRESHOLDS[0] {
+            WeightClass::Light
+        } else if m < WEIGHT_THRESHOLDS[1] {
+            WeightClass::Medium
+        } else {
+            WeightClass::Heavy
+        }
+    }
+
+    /// The solver material for this garment.
+    pub fn material(&self) -> ClothMaterial {
+        let f = &self.spec.fabric;
+        ClothMaterial {
+            surface_density: f.surface_density,
+            stretch_compliance: f.stretch_compliance,
+            bend_compliance: f.bend_compliance,
+            damping: f.damping,
+            friction: f.friction,
+            contact_radius: 0.004,
+            stitch_compliance: 0.0,
+        }
+    }
+
+    /// The rest position (pattern frame) of each vertex.
+    pub fn rest(&self) -> &[Vec3] {
+        self.mesh.rest_positions()
+    }
+
+    /// The vertices of the front panel and the seams (the visible side of the flat garment, where
+    /// grasp segments are defined).
+    pub fn front_vertices(&self) -> impl Iterator<Item = u32> + '_ {
+        self.layers.iter().enumerate().filter(|(_, l)| **l != Layer::Back).map(|(i, _)| i as u32)
+    }
+
+    /// The front or seam vertex nearest the flat point `uv`.
+    pub fn nearest_front_vertex(&self, uv: [f64; 2]) -> u32 {
+        let d2 = |i: u32| {
+            let f = self.flat[i as usize];
+            (f[0] - uv[0]).powi(2) + (f[1] - uv[1]).powi(2)
+        };
+        self.front_vertices().min_by(|a, b| d2(*a).total_cmp(&d2(*b)).then(a.cmp(b))).unwrap_or(0)
+    }
+
+    /// Shortest distance along the mesh edges (rest lengths) from `vertex` to every vertex: an upper
+    /// bound on how far below a grasp each point can hang.
+    pub fn geodesic_from(&self, vertex: u32) -> Vec<f64> {
+        let n = self.vertex_count();
+        let mut adjacency: Vec<Vec<(u32, f64)>> = vec![Vec::new(); n];
+        for e in self.mesh.edges() {
+            let [a, b] = e.vertices;
+            adjacency[a as usize].push((b, e.rest_length));
+            adjacency[b as usize].push((a, e.rest_length));
+        }
+        let mut dist = vec![f64::INFINITY; n];
+        let mut heap = std::collections::BinaryHeap::new();
+        if (vertex as usize) < n {
+            dist[vertex as usize] = 0.0;
+            heap.push(Visit(0.0, vertex));
+        }
+        while let Some(Visit(d, v)) = heap.pop() {
+            if d > dist[v as usize] {
+                continue;
+            }
+            for &(w, len) in &adjacency[v as usize] {
+                let nd = d + len;
+                if nd < dist[w as usize] {
+                    dist[w as usize] = nd;
+                    heap.push(Visit(nd, w));
+                }
+            }
+        }
+        dist
+    }
+
+    /// Flat area seen from above when the garment is fully flattened (thesis Eq. 7.1/7.2's
+    /// `S_goal`), m², rasterised at `pixel` metres like [`crate::coverage`] does.
+    pub fn flat_area(&self, pixel: f64) -> f64 {
+        let pts: Vec<[f64; 2]> = self.flat.clone();
+        crate::coverage::raster_area(&pts, self.mesh.triangles(), pixel)
+    }
+}
+
+#[derive(PartialEq)]
+struct Visit(f64, u32);
+impl Eq for Visit {}
+impl PartialOrd for Visit {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Visit {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        other.0.total_cmp(&self.0).then_with(|| other.1.cmp(&self.1))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_catalogue_garment_meshes() {
+        for shape in Shape::ALL {
+            let cat = GarmentSpec::catalogue(shape);
+            assert_eq!(cat.len(), 4);
+            for (k, spec) in cat.iter().enumerate() {
+                assert_eq!(spec.instance as usize, k + 1);
+                let g = spec.build().unwrap_or_else(|e| panic!("{}: {e}", spec.id()));
+                assert!(g.vertex_count() > 100 && g.vertex_count() < 2500, "{} has {}", spec.id(), g.vertex_count());
+                let [w, h] = g.flat_size();
+                assert!(w > 0.25 && h > 0.45 && w < 2.0 && h < 1.2, "{}: {w} x {h}", spec.id());
+                let area = g.flat_area(0.005);
+                assert!(area > 0.3 * w * h && area <= w * h * 1.02, "{}: area {area}", spec.id());
+                assert!(g.mass() > 0.04 && g.mass() < 1.0, "{}: {} kg", spec.id(), g.mass());
+                let two_layers = shape != Shape::Towel;
+                assert_eq!(g.layers().contains(&Layer::Back), two_layers);
+            }
+        }
+    }
+
+    #[test]
+    fn weights_follow_the_materials() {
+        let mass = |s, i| GarmentSpec::get(s, i).unwrap().build().unwrap();
+        assert_eq!(mass(Shape::Towel, 4).weight_class(), WeightClass::Light);
+        assert_eq!(mass(Shape::Jeans, 3).weight_class(), WeightClass::Heavy);
+        assert!(mass(Shape::Sweater, 2).mass() > mass(Shape::Shirt, 2).mass());
+        assert!(GarmentSpec::get(Shape::Towel, 5).is_err());
+    }
+
+    #[test]
+    fn jeans_have_two_legs_and_open_ends() {
+        let g = GarmentSpec::get(Shape::Jeans, 2).unwrap().build().unwrap();
+        let [w, h] = g.flat_size();
+        // Between the legs at the hem there is no cloth.
+        let gap = [w / 2.0, 0.02];
+        let near = g.front_vertices().map(|i| g.flat()[i as usize]).any(|f| (f[0] - gap[0]).abs() < 0.01 && f[1] < 0.1);
+        assert!(!near, "no cloth between the legs");
+        // Geodesic from one hem to the other goes up through the crotch.
+        let a = g.nearest_front_vertex([0.05, 0.0]);
+        let b = g.nearest_front_vertex([w - 0.05, 0.0]);
+        let d = g.geodesic_from(a)[b as usize];
+        assert!(d > 1.2 * (h - 0.3), "hem to hem {d}");
+    }
+
+    #[test]
+    fn bad_specs_are_errors_not_panics() {
+        let mut s = GarmentSpec::get(Shape::Towel, 1).unwrap();
+        s.spacing = f64::NAN;
+        assert!(s.build().is_err());
+        let mut s = GarmentSpec::get(Shape::Jeans, 1).unwrap();
+        s.dimensions = Dimensions::Jeans { waist_width: 0.1, length: 1.0, rise: 0.2, leg_width: 0.05 };
+        assert!(s.build().unwrap_err().to_string().contains("two cells"));
+        let mut s = GarmentSpec::get(Shape::Shirt, 1).unwrap();
+        s.dimensions = Dimensions::Towel { width: 1.0, length: 1.0 };
+        assert!(s.build().is_err());
+        let mut s = GarmentSpec::get(Shape::Sweater, 1).unwrap();
+        s.fabric.surface_density = -1.0;
+        assert!(s.build().is_err());
+    }
+}
