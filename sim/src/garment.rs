@@ -40,8 +40,10 @@ pub struct Fabric {
     /// XPBD stretch compliance of the mesh edges; 0 keeps edges inextensible (the solver then adds
     /// long-range tethers to the grasped vertices, which keeps a hanging garment from sagging).
     pub stretch_compliance: f64,
-    /// XPBD bend compliance of the mesh hinges: larger is softer (discrete, tuned for the spacing).
-    pub bend_compliance: f64,
+    /// Bending rigidity per unit width, N·m (KES-style: about 3e-6 for jersey knit, 1e-5 for
+    /// shirting, 3e-5 for terry, 1e-4 for denim). Converted to the hinges' XPBD compliance with the
+    /// discrete-shell factor `3 |e|² / (A1 + A2)`, so it does not depend on the mesh spacing.
+    pub bending_rigidity: f64,
     /// Air damping of the cloth's velocity, 1/s.
     pub damping: f64,
     /// Coulomb friction coefficient of the fabric (combined with the table's).
@@ -54,9 +56,12 @@ impl Fabric {
         if !(self.surface_density.is_finite() && self.surface_density > 0.0) {
             return Err(format!("surface_density {} kg/m² must be positive", self.surface_density));
         }
+        if !(self.bending_rigidity.is_finite() && self.bending_rigidity > 1e-9) {
+            return Err(format!("bending_rigidity {} N·m must be above 1e-9", self.bending_rigidity));
+        }
         for (v, name) in [
             (self.stretch_compliance, "stretch_compliance"),
-            (self.bend_compliance, "bend_compliance"),
+            (self.bending_rigidity, "bending_rigidity"),
             (self.damping, "damping"),
             (self.friction, "friction"),
         ] {
@@ -130,8 +135,8 @@ pub struct GarmentSpec {
 /// weight levels; the thesis does not publish its thresholds).
 pub const WEIGHT_THRESHOLDS: [f64; 2] = [0.2, 0.4];
 
-const fn fabric(surface_density: f64, bend_compliance: f64, damping: f64, friction: f64) -> Fabric {
-    Fabric { surface_density, stretch_compliance: 0.0, bend_compliance, damping, friction }
+const fn fabric(surface_density: f64, bending_rigidity: f64, damping: f64, friction: f64) -> Fabric {
+    Fabric { surface_density, stretch_compliance: 0.0, bending_rigidity, damping, friction }
 }
 
 impl GarmentSpec {
@@ -160,34 +165,34 @@ impl GarmentSpec {
             |w: f64, l: f64, r: f64, leg: f64| Dimensions::Jeans { waist_width: w, length: l, rise: r, leg_width: leg };
         match shape {
             Shape::Towel => vec![
-                spec(1, "cotton terry hand towel", Dimensions::Towel { width: 0.40, length: 0.60 }, fabric(0.42, 2.0e-4, 0.8, 0.6), 0.03),
-                spec(2, "flat-weave kitchen towel", Dimensions::Towel { width: 0.45, length: 0.70 }, fabric(0.20, 4.0e-4, 0.9, 0.5), 0.03),
-                spec(3, "thick terry hand towel", Dimensions::Towel { width: 0.50, length: 0.80 }, fabric(0.50, 1.5e-4, 0.8, 0.6), 0.03),
-                spec(4, "terry guest towel", Dimensions::Towel { width: 0.30, length: 0.50 }, fabric(0.38, 2.0e-4, 0.8, 0.6), 0.03),
+                spec(1, "cotton terry hand towel", Dimensions::Towel { width: 0.40, length: 0.60 }, fabric(0.42, 3.0e-5, 0.8, 0.6), 0.03),
+                spec(2, "flat-weave kitchen towel", Dimensions::Towel { width: 0.45, length: 0.70 }, fabric(0.20, 1.2e-5, 0.9, 0.5), 0.03),
+                spec(3, "thick terry hand towel", Dimensions::Towel { width: 0.50, length: 0.80 }, fabric(0.50, 4.0e-5, 0.8, 0.6), 0.03),
+                spec(4, "terry guest towel", Dimensions::Towel { width: 0.30, length: 0.50 }, fabric(0.38, 2.5e-5, 0.8, 0.6), 0.03),
             ],
             Shape::Tshirt => vec![
-                spec(1, "cotton jersey t-shirt, size S", top(0.46, 0.66, 0.18, 0.18, 0.16, 0.08), fabric(0.16, 4.0e-4, 0.9, 0.5), 0.035),
-                spec(2, "cotton jersey t-shirt, size M", top(0.50, 0.70, 0.20, 0.19, 0.17, 0.09), fabric(0.17, 4.0e-4, 0.9, 0.5), 0.035),
-                spec(3, "cotton jersey t-shirt, size L", top(0.54, 0.74, 0.21, 0.21, 0.18, 0.09), fabric(0.19, 3.0e-4, 0.9, 0.5), 0.035),
-                spec(4, "heavy cotton t-shirt, size XL", top(0.58, 0.78, 0.23, 0.22, 0.19, 0.10), fabric(0.21, 2.5e-4, 0.9, 0.5), 0.035),
+                spec(1, "cotton jersey t-shirt, size S", top(0.46, 0.66, 0.18, 0.18, 0.16, 0.08), fabric(0.16, 3.0e-6, 0.9, 0.5), 0.035),
+                spec(2, "cotton jersey t-shirt, size M", top(0.50, 0.70, 0.20, 0.19, 0.17, 0.09), fabric(0.17, 3.5e-6, 0.9, 0.5), 0.035),
+                spec(3, "cotton jersey t-shirt, size L", top(0.54, 0.74, 0.21, 0.21, 0.18, 0.09), fabric(0.19, 4.0e-6, 0.9, 0.5), 0.035),
+                spec(4, "heavy cotton t-shirt, size XL", top(0.58, 0.78, 0.23, 0.22, 0.19, 0.10), fabric(0.21, 6.0e-6, 0.9, 0.5), 0.035),
             ],
             Shape::Shirt => vec![
-                spec(1, "poplin shirt, size S", top(0.50, 0.72, 0.56, 0.22, 0.16, 0.06), fabric(0.15, 1.5e-4, 1.0, 0.4), 0.04),
-                spec(2, "poplin shirt, size M", top(0.54, 0.75, 0.58, 0.23, 0.17, 0.06), fabric(0.15, 1.5e-4, 1.0, 0.4), 0.04),
-                spec(3, "oxford shirt, size L", top(0.58, 0.78, 0.60, 0.24, 0.17, 0.07), fabric(0.17, 1.2e-4, 1.0, 0.45), 0.04),
-                spec(4, "twill shirt, size XL", top(0.62, 0.80, 0.62, 0.25, 0.18, 0.07), fabric(0.17, 1.0e-4, 1.0, 0.45), 0.04),
+                spec(1, "poplin shirt, size S", top(0.50, 0.72, 0.56, 0.22, 0.16, 0.06), fabric(0.15, 8.0e-6, 1.0, 0.4), 0.04),
+                spec(2, "poplin shirt, size M", top(0.54, 0.75, 0.58, 0.23, 0.17, 0.06), fabric(0.15, 8.0e-6, 1.0, 0.4), 0.04),
+                spec(3, "oxford shirt, size L", top(0.58, 0.78, 0.60, 0.24, 0.17, 0.07), fabric(0.17, 1.2e-5, 1.0, 0.45), 0.04),
+                spec(4, "twill shirt, size XL", top(0.62, 0.80, 0.62, 0.25, 0.18, 0.07), fabric(0.17, 1.5e-5, 1.0, 0.45), 0.04),
             ],
             Shape::Sweater => vec![
-                spec(1, "acrylic knit sweater, size S", top(0.50, 0.62, 0.50, 0.20, 0.18, 0.07), fabric(0.30, 1.0e-3, 0.9, 0.6), 0.04),
-                spec(2, "acrylic knit sweater, size M", top(0.54, 0.64, 0.52, 0.21, 0.18, 0.07), fabric(0.32, 1.0e-3, 0.9, 0.6), 0.04),
-                spec(3, "acrylic-nylon sweater, size L", top(0.56, 0.66, 0.54, 0.22, 0.19, 0.08), fabric(0.35, 8.0e-4, 0.9, 0.6), 0.04),
-                spec(4, "chunky knit sweater, size XL", top(0.60, 0.68, 0.56, 0.23, 0.20, 0.08), fabric(0.38, 1.2e-3, 0.9, 0.6), 0.04),
+                spec(1, "acrylic knit sweater, size S", top(0.50, 0.62, 0.50, 0.20, 0.18, 0.07), fabric(0.30, 6.0e-6, 0.9, 0.6), 0.04),
+                spec(2, "acrylic knit sweater, size M", top(0.54, 0.64, 0.52, 0.21, 0.18, 0.07), fabric(0.32, 6.0e-6, 0.9, 0.6), 0.04),
+                spec(3, "acrylic-nylon sweater, size L", top(0.56, 0.66, 0.54, 0.22, 0.19, 0.08), fabric(0.35, 8.0e-6, 0.9, 0.6), 0.04),
+                spec(4, "chunky knit sweater, size XL", top(0.60, 0.68, 0.56, 0.23, 0.20, 0.08), fabric(0.38, 5.0e-6, 0.9, 0.6), 0.04),
             ],
             Shape::Jeans => vec![
-                spec(1, "stretch denim jeans, W28", jeans(0.38, 0.96, 0.25, 0.17), fabric(0.50, 3.0e-5, 1.0, 0.6), 0.04),
-                spec(2, "denim jeans, W30", jeans(0.40, 1.00, 0.26, 0.18), fabric(0.55, 2.0e-5, 1.0, 0.6), 0.04),
-                spec(3, "denim jeans, W32", jeans(0.42, 1.04, 0.27, 0.19), fabric(0.60, 2.0e-5, 1.0, 0.6), 0.04),
-                spec(4, "heavy raw denim jeans, W34", jeans(0.44, 1.06, 0.28, 0.20), fabric(0.62, 1.5e-5, 1.0, 0.6), 0.04),
+                spec(1, "stretch denim jeans, W28", jeans(0.38, 0.96, 0.25, 0.17), fabric(0.50, 6.0e-5, 1.0, 0.6), 0.04),
+                spec(2, "denim jeans, W30", jeans(0.40, 1.00, 0.26, 0.18), fabric(0.55, 1.0e-4, 1.0, 0.6), 0.04),
+                spec(3, "denim jeans, W32", jeans(0.42, 1.04, 0.27, 0.19), fabric(0.60, 1.2e-4, 1.0, 0.6), 0.04),
+                spec(4, "heavy raw denim jeans, W34", jeans(0.44, 1.06, 0.28, 0.20), fabric(0.62, 1.6e-4, 1.0, 0.6), 0.04),
             ],
         }
     }
@@ -425,7 +430,17 @@ pub struct GarmentMesh {
 }
 
 impl GarmentMesh {
-    fn new(spec: GarmentSpec, mesh: ClothMesh, layers: Vec<Layer>) -> Result<GarmentMesh, SimError> {
+    fn new(spec: GarmentSpec, mut mesh: ClothMesh, layers: Vec<Layer>) -> Result<GarmentMesh, SimError> {
+        // Discrete-shell bending: a hinge's stiffness is B * 3 |e|² / (A1 + A2); the material's
+        // compliance carries 1 / (3 B), each hinge its geometric factor.
+        let rest = mesh.rest_positions().to_vec();
+        mesh.scale_hinge_stiffness(|h| {
+            let p = h.vertices.map(|i| rest[i as usize]);
+            let e = p[1] - p[0];
+            let areas = e.cross(p[2] - p[0]).length() / 2.0 + e.cross(p[3] - p[0]).length() / 2.0;
+            if areas > 0.0 { e.length_squared() / areas } else { 1.0 }
+        })
+        .map_err(|e| SimError::InvalidGarment { garment: spec.id(), message: format!("bending: {e}") })?;
         let rest = mesh.rest_positions();
         let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
         for p in rest {
@@ -493,7 +508,7 @@ impl GarmentMesh {
         ClothMaterial {
             surface_density: f.surface_density,
             stretch_compliance: f.stretch_compliance,
-            bend_compliance: f.bend_compliance,
+            bend_compliance: 1.0 / (3.0 * f.bending_rigidity),
             damping: f.damping,
             friction: f.friction,
             contact_radius: 0.004,
@@ -635,6 +650,9 @@ mod tests {
         assert!(s.build().is_err());
         let mut s = GarmentSpec::get(Shape::Sweater, 1).unwrap();
         s.fabric.surface_density = -1.0;
+        assert!(s.build().is_err());
+        let mut s = GarmentSpec::get(Shape::Sweater, 1).unwrap();
+        s.fabric.bending_rigidity = 0.0;
         assert!(s.build().is_err());
     }
 }

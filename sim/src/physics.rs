@@ -145,24 +145,22 @@ impl World {
         }
         let mut cloth = Cloth::new(garment.mesh().clone(), garment.material()).map_err(SimError::cloth("creating the cloth"))?;
         cloth.set_positions(positions).map_err(SimError::cloth("placing the cloth (NaN position?)"))?;
-        if settings.self_collision {
-            let contact = ClothContactSettings { thickness: 0.002, activation_margin: 0.001, ..Default::default() };
-            cloth.set_contact_settings(Some(contact)).map_err(SimError::cloth("enabling self-collision"))?;
-        }
         let open = Gripper { pose: Isometry3::identity(), closed: false, closed_at: 0.0, held: Vec::new() };
         let n = positions.len();
-        Ok(World {
+        let mut world = World {
             garment,
             cloth,
             solver: Solver::new(),
-            settings,
+            settings: SimSettings { self_collision: false, ..settings },
             table,
             grippers: [open.clone(), open],
             pinned: vec![false; n],
             time: 0.0,
             extra_damping: 0.0,
             max_strain: 0.0,
-        })
+        };
+        world.set_settings(settings)?;
+        Ok(world)
     }
 
     /// The garment.
@@ -173,6 +171,20 @@ impl World {
     /// The settings.
     pub fn settings(&self) -> &SimSettings {
         &self.settings
+    }
+
+    /// Changes the solver settings from the next step on (for example a cheaper rate for a drop
+    /// and a finer one for the final settling).
+    pub fn set_settings(&mut self, settings: SimSettings) -> Result<(), SimError> {
+        settings.validate()?;
+        if settings.self_collision != self.settings.self_collision {
+            let contact = settings
+                .self_collision
+                .then(|| ClothContactSettings { thickness: 0.002, activation_margin: 0.001, ..Default::default() });
+            self.cloth.set_contact_settings(contact).map_err(SimError::cloth("changing self-collision"))?;
+        }
+        self.settings = settings;
+        Ok(())
     }
 
     /// The table, if any.
@@ -371,24 +383,42 @@ impl World {
         Ok(())
     }
 
-    /// Steps until the free cloth is nearly still (every vertex slower than `speed` m/s for
-    /// `quiet` seconds in a row) or `max_time` seconds have passed. Returns whether it settled.
+    /// Steps until the cloth is nearly still or `max_time` seconds have passed; returns whether it
+    /// settled. "Still" means no vertex moved more than `speed * quiet` metres over the last
+    /// `quiet` seconds: a displacement test, because an XPBD solve with few iterations leaves a
+    /// small velocity jitter (a few cm/s, tenths of a millimetre per step) that never reaches zero
+    /// even when the garment no longer moves.
     pub fn settle(&mut self, max_time: f64, speed: f64, quiet: f64) -> Result<bool, SimError> {
         let steps = (max_time * self.settings.rate_hz).round() as usize;
-        let need = ((quiet * self.settings.rate_hz).round() as usize).max(1);
-        let mut still = 0;
-        for _ in 0..steps {
+        let window = ((quiet * self.settings.rate_hz).round() as usize).max(1);
+        let limit2 = (speed * window as f64 * self.settings.dt()).powi(2);
+        let mut mark = self.cloth.positions().to_vec();
+        for k in 1..=steps {
             self.step()?;
-            if self.max_speed() < speed {
-                still += 1;
-                if still >= need {
+            if k % window == 0 {
+                let moved = self.cloth.positions().iter().zip(&mark).map(|(a, b)| a.distance_squared(*b)).fold(0.0, f64::max);
+                if moved <= limit2 {
                     return Ok(true);
                 }
-            } else {
-                still = 0;
+                mark.copy_from_slice(self.cloth.positions());
             }
         }
         Ok(false)
+    }
+
+    /// Sets every free vertex's velocity (a toss).
+    pub fn set_velocity_all(&mut self, v: Vec3) -> Result<(), SimError> {
+        for i in 0..self.pinned.len() {
+            if !self.pinned[i] {
+                self.cloth.set_velocity(i as u32, v).map_err(SimError::cloth("setting a velocity (NaN?)"))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The velocity of vertex `i`, m/s.
+    pub fn velocity(&self, i: usize) -> Vec3 {
+        self.cloth.velocities()[i]
     }
 
     /// The fastest free vertex, m/s.
@@ -407,15 +437,29 @@ impl World {
         1.0 + self.max_strain
     }
 
-    /// The largest edge length over its rest length now, measured from the positions.
+    /// The largest edge length over its rest length now, measured from the positions, over the
+    /// edges with no end held by a gripper (the fingers freeze the cloth they pinch in the shape
+    /// they caught it in, and the edges leaving the pinch take up what that leaves over).
     pub fn measured_stretch(&self) -> f64 {
+        self.stretch_quantile(1.0)
+    }
+
+    /// The `q` quantile (0..=1) of edge length over rest length, over the edges with no held end.
+    pub fn stretch_quantile(&self, q: f64) -> f64 {
         let p = self.cloth.positions();
-        self.garment
+        let mut r: Vec<f64> = self
+            .garment
             .mesh()
             .edges()
             .iter()
+            .filter(|e| !(self.pinned[e.vertices[0] as usize] || self.pinned[e.vertices[1] as usize]))
             .map(|e| p[e.vertices[0] as usize].distance(p[e.vertices[1] as usize]) / e.rest_length)
-            .fold(1.0, f64::max)
+            .collect();
+        if r.is_empty() {
+            return 1.0;
+        }
+        r.sort_by(f64::total_cmp);
+        r[((r.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize]
     }
 
     /// The lowest vertex and its position.
