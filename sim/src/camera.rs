@@ -266,7 +266,8 @@ fn rasterise(scene: &RenderScene, camera: &Camera, eye: &Isometry3<f64>) -> ZBuf
     zb
 }
 
-fn gaussian(rng: &mut impl Rng) -> f64 {
+/// A standard normal sample (Box-Muller).
+pub fn standard_normal(rng: &mut impl Rng) -> f64 {
     // Box-Muller.
     let u1: f64 = rng.random_range(f64::EPSILON..1.0);
     let u2: f64 = rng.random_range(0.0..1.0);
@@ -328,7 +329,7 @@ pub fn render(scene: &RenderScene, camera: &Camera, noise: &Noise, rng: &mut imp
             }
             let mut zn = z;
             if noise.axial > 0.0 {
-                zn += gaussian(rng) * noise.axial * z * z;
+                zn += standard_normal(rng) * noise.axial * z * z;
             }
             if noise.disparity_step > 0.0 && fb > 0.0 {
                 let d = (fb / zn / noise.disparity_step).round() * noise.disparity_step;

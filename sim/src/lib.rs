@@ -1,8 +1,12 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
 
+pub mod atlas;
+pub mod baxter;
 pub mod camera;
 pub mod coverage;
+pub mod dataset;
+pub mod flatten;
 mod error;
 pub mod garment;
 pub mod physics;
@@ -10,7 +14,15 @@ pub mod scene;
 pub mod segments;
 
 pub use error::SimError;
+pub use atlas::{Atlas, AtlasOptions, hanging_atlas};
 pub use garment::{Dimensions, Fabric, GarmentMesh, GarmentSpec, Layer};
 pub use physics::{SimSettings, World};
 pub use scene::{Hang, SceneOptions, hang};
 pub use segments::{Segment, Segments};
+
+/// A seeded random generator of the kind the simulator uses (ChaCha8), for callers that need one
+/// for [`camera::render`] or [`baxter::execute`] without depending on `rand` themselves.
+pub fn seeded_rng(seed: u64) -> rand_chacha::ChaCha8Rng {
+    use rand::SeedableRng;
+    rand_chacha::ChaCha8Rng::seed_from_u64(seed)
+}

@@ -49,7 +49,7 @@ impl Default for SimSettings {
             iterations: 2,
             gravity: 9.81,
             self_collision: false,
-            finger_radius: 0.025,
+            finger_radius: 0.04,
             close_time: 0.15,
         }
     }

@@ -1,0 +1,422 @@
+//! `drape sim ...`: the garment simulator (segments, hanging atlas, hanging scenes, datasets, the
+//! scripted towel flattening, gripper scripts).
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use clap::{Args, Subcommand};
+use drape_core::{Configuration, Shape};
+use drape_robot::{CameraRole, Workcell};
+use drape_sim::camera::{self, Noise, RenderScene};
+use drape_sim::dataset::{self, GarnetOptions, KcnetOptions};
+use drape_sim::{AtlasOptions, GarmentSpec, SceneOptions, Segments, SimError};
+
+use super::{Exit, Format};
+
+/// The garment simulator.
+#[derive(Debug, Args)]
+pub struct SimArgs {
+    /// Workcell file (table, cameras); the built-in thesis lab by default.
+    #[arg(long, global = true)]
+    workcell: Option<PathBuf>,
+    #[command(subcommand)]
+    command: SimCommand,
+}
+
+#[derive(Debug, Subcommand)]
+enum SimCommand {
+    /// The ten grasp segments of a shape on the flat garment (thesis Fig. 6.4).
+    Segments {
+        /// Garment shape.
+        #[arg(long)]
+        shape: Shape,
+        /// Garment instance 1..=4.
+        #[arg(long, default_value_t = 2)]
+        instance: u8,
+    },
+    /// Where the segments' points and the lowest point hang relative to the holding gripper.
+    Atlas {
+        /// Garment shape.
+        #[arg(long)]
+        shape: Shape,
+        /// Known configuration 1..=10 (the grasped segment).
+        #[arg(long)]
+        configuration: Configuration,
+        /// Instances to average over.
+        #[arg(long, value_delimiter = ',', default_values_t = [1u8, 2, 3, 4])]
+        instances: Vec<u8>,
+        /// Runs per instance.
+        #[arg(long, default_value_t = 2)]
+        seeds: u32,
+        /// First seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Worker threads (0 = all cores).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+    },
+    /// Drop a garment, grasp it in a segment, lift it and let it settle.
+    Hang {
+        /// Garment shape.
+        #[arg(long)]
+        shape: Shape,
+        /// Known configuration 1..=10.
+        #[arg(long)]
+        configuration: Configuration,
+        /// Garment instance 1..=4.
+        #[arg(long, default_value_t = 1)]
+        instance: u8,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Write the configuration camera's 16-bit depth image (mm) here.
+        #[arg(long)]
+        depth_png: Option<PathBuf>,
+        /// Write the garment mask here.
+        #[arg(long)]
+        mask_png: Option<PathBuf>,
+        /// Render without sensor noise and holes.
+        #[arg(long)]
+        no_noise: bool,
+    },
+    /// Generate a synthetic dataset.
+    Dataset {
+        #[command(subcommand)]
+        kind: DatasetKind,
+    },
+    /// The scripted towel flattening on the simulated Baxter; prints the coverage before and after.
+    Flatten {
+        /// Towel instance 1..=4.
+        #[arg(long, default_value_t = 1)]
+        instance: u8,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Write a top view of the table at the end here (PNG).
+        #[arg(long)]
+        top_png: Option<PathBuf>,
+    },
+    /// Execute a gripper script (JSON) on a garment hanging from the right gripper.
+    Script {
+        /// The script (`drape_sim::baxter::GripperScript` as JSON).
+        script: PathBuf,
+        /// Garment shape.
+        #[arg(long)]
+        shape: Shape,
+        /// Known configuration the garment hangs in first.
+        #[arg(long)]
+        configuration: Configuration,
+        /// Garment instance 1..=4.
+        #[arg(long, default_value_t = 1)]
+        instance: u8,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum DatasetKind {
+    /// Hanging known-configuration stills for KCNet.
+    Kcnet {
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        common: DatasetCommon,
+        /// Configurations.
+        #[arg(long, value_delimiter = ',')]
+        configurations: Option<Vec<Configuration>>,
+        /// Images per (shape, instance, configuration).
+        #[arg(long, default_value_t = 100)]
+        images_per_configuration: u32,
+        /// Separate settles per (shape, instance, configuration).
+        #[arg(long, default_value_t = 10)]
+        settles_per_configuration: u32,
+        /// Zero everything but the garment, as the thesis's images.
+        #[arg(long)]
+        segmented: bool,
+    },
+    /// Lift videos for GarNet.
+    Garnet {
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        common: DatasetCommon,
+        /// Videos per garment instance.
+        #[arg(long, default_value_t = 10)]
+        videos_per_instance: u32,
+        /// Frames per video (10 Hz).
+        #[arg(long, default_value_t = 60)]
+        frames: u32,
+    },
+}
+
+#[derive(Debug, Args)]
+struct DatasetCommon {
+    /// Shapes (all by default).
+    #[arg(long, value_delimiter = ',')]
+    shapes: Option<Vec<Shape>>,
+    /// Instances.
+    #[arg(long, value_delimiter = ',', default_values_t = [1u8, 2, 3, 4])]
+    instances: Vec<u8>,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (0 = all cores).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Render without sensor noise and holes.
+    #[arg(long)]
+    no_noise: bool,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// `println!` that ignores a closed stdout (`drape sim ... | head`) instead of panicking.
+macro_rules! out {
+    ($($t:tt)*) => {{
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
+fn exit_for(e: &SimError) -> Exit {
+    match e {
+        SimError::Cloth { .. } => Exit::Abort,
+        _ => Exit::Usage,
+    }
+}
+
+fn fail(e: SimError) -> Exit {
+    eprintln!("error: {e}");
+    exit_for(&e)
+}
+
+fn print_json(value: &impl serde::Serialize) -> Exit {
+    match serde_json::to_string_pretty(value) {
+        Ok(s) => {
+            out!("{s}");
+            Exit::Ok
+        }
+        Err(e) => {
+            eprintln!("error: cannot print JSON: {e}");
+            Exit::Usage
+        }
+    }
+}
+
+fn write_file(path: &Path, bytes: &[u8]) -> Result<(), SimError> {
+    drape_core::write_atomic(path, bytes).map_err(|source| SimError::Io { path: path.to_path_buf(), source })
+}
+
+/// Runs `drape sim`.
+pub fn run(args: SimArgs, format: Format) -> Exit {
+    let workcell = match &args.workcell {
+        Some(path) => match Workcell::load(path) {
+            Ok(w) => w,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return Exit::Usage;
+            }
+        },
+        None => Workcell::default_lab(),
+    };
+    match run_command(args.command, format, &workcell) {
+        Ok(exit) => exit,
+        Err(e) => fail(e),
+    }
+}
+
+fn run_command(command: SimCommand, format: Format, workcell: &Workcell) -> Result<Exit, SimError> {
+    let json = format == Format::Json;
+    match command {
+        SimCommand::Segments { shape, instance } => {
+            let garment = GarmentSpec::get(shape, instance)?.build()?;
+            let segments = Segments::of(&garment);
+            if json {
+                return Ok(print_json(&segments));
+            }
+            let [w, h] = segments.flat_size;
+            out!("{shape} instance {instance}: flat {w:.3} x {h:.3} m, grasp points from the lower-left corner");
+            out!("{:>4}  {:<16} {:>8} {:>8} {:>8}  mirror of", "conf", "segment", "u (m)", "v (m)", "area m²");
+            for s in &segments.segments {
+                let mirror: Vec<String> = s.mirror_of.iter().map(|c| c.to_string()).collect();
+                out!(
+                    "{:>4}  {:<16} {:>8.3} {:>8.3} {:>8.3}  {}",
+                    s.configuration.get(),
+                    s.name,
+                    s.centre[0],
+                    s.centre[1],
+                    s.area,
+                    mirror.join(",")
+                );
+            }
+            Ok(Exit::Ok)
+        }
+        SimCommand::Atlas { shape, configuration, instances, seeds, seed, threads } => {
+            let opts = AtlasOptions { instances, seeds, seed, threads, ..AtlasOptions::default() };
+            let atlas = drape_sim::hanging_atlas(shape, configuration, workcell, &opts)?;
+            if json {
+                return Ok(print_json(&atlas));
+            }
+            out!(
+                "{shape}/{configuration} hanging from the gripper at z = {:.3} m ({} of {} runs settled); offsets from the gripper in base axes, mean ± sd (m)",
+                atlas.hold_z,
+                atlas.settled,
+                atlas.instances.len() * atlas.seeds as usize
+            );
+            for p in std::iter::once(&atlas.lowest).chain(&atlas.points) {
+                let conf = p.segment.map_or("-".to_string(), |c| c.to_string());
+                out!(
+                    "{:>3} {:<16} x {:+.3} ± {:.3}  y {:+.3} ± {:.3}  z {:+.3} ± {:.3}  (distance {:.3})",
+                    conf, p.name, p.mean[0], p.spread[0], p.mean[1], p.spread[1], p.mean[2], p.spread[2], p.distance
+                );
+            }
+            Ok(Exit::Ok)
+        }
+        SimCommand::Hang { shape, configuration, instance, seed, depth_png, mask_png, no_noise } => {
+            let spec = GarmentSpec::get(shape, instance)?;
+            let (world, report) = drape_sim::hang(&spec, configuration, seed, workcell, &SceneOptions::default())?;
+            if depth_png.is_some() || mask_png.is_some() {
+                let cam = workcell
+                    .camera(CameraRole::Configuration)
+                    .ok_or_else(|| SimError::InvalidParameter {
+                        name: "workcell".into(),
+                        message: "the workcell has no configuration camera".into(),
+                    })?;
+                let noise = if no_noise { Noise::NONE } else { Noise::XTION };
+                let mut rng = drape_sim::seeded_rng(seed);
+                let img = camera::render(&RenderScene::of_world(&world), cam, &noise, &mut rng);
+                if let Some(p) = &depth_png {
+                    write_file(p, &img.depth_png()?)?;
+                }
+                if let Some(p) = &mask_png {
+                    write_file(p, &img.mask_png()?)?;
+                }
+            }
+            if json {
+                return Ok(print_json(&report));
+            }
+            let (g, l) = (report.grasp, report.lowest_point);
+            out!(
+                "{shape}/{configuration} instance {instance} seed {seed}: held at ({:.3}, {:.3}, {:.3}), lowest point ({:.3}, {:.3}, {:.3}), {:.3} m below; max stretch {:.3}; {}",
+                g[0],
+                g[1],
+                g[2],
+                l[0],
+                l[1],
+                l[2],
+                g[2] - l[2],
+                report.max_stretch,
+                if report.settled { "settled" } else { "not settled" }
+            );
+            Ok(Exit::Ok)
+        }
+        SimCommand::Dataset { kind } => {
+            let summary = match kind {
+                DatasetKind::Kcnet {
+                    out,
+                    common,
+                    configurations,
+                    images_per_configuration,
+                    settles_per_configuration,
+                    segmented,
+                } => {
+                    let opts = KcnetOptions {
+                        shapes: common.shapes.unwrap_or_else(|| Shape::ALL.to_vec()),
+                        instances: common.instances,
+                        configurations: configurations.unwrap_or_else(|| Configuration::all().collect()),
+                        images_per_configuration,
+                        settles_per_configuration,
+                        seed: common.seed,
+                        noise: if common.no_noise { Noise::NONE } else { Noise::XTION },
+                        segmented,
+                        threads: common.threads,
+                        progress: !common.quiet,
+                        ..KcnetOptions::default()
+                    };
+                    dataset::kcnet(&out, workcell, &opts)?
+                }
+                DatasetKind::Garnet { out, common, videos_per_instance, frames } => {
+                    let opts = GarnetOptions {
+                        shapes: common.shapes.unwrap_or_else(|| Shape::ALL.to_vec()),
+                        instances: common.instances,
+                        videos_per_instance,
+                        frames,
+                        seed: common.seed,
+                        noise: if common.no_noise { Noise::NONE } else { Noise::XTION },
+                        threads: common.threads,
+                        progress: !common.quiet,
+                        ..GarnetOptions::default()
+                    };
+                    dataset::garnet(&out, workcell, &opts)?
+                }
+            };
+            if json {
+                return Ok(print_json(&summary));
+            }
+            out!(
+                "wrote {} images from {} simulations to {} ({} did not settle in time)",
+                summary.images,
+                summary.simulations,
+                summary.out.display(),
+                summary.unsettled
+            );
+            Ok(Exit::Ok)
+        }
+        SimCommand::Flatten { instance, seed, top_png } => {
+            let (world, report) = drape_sim::flatten::flatten_towel(instance, seed, workcell, &SceneOptions::default())?;
+            if let Some(p) = &top_png {
+                let view = drape_sim::coverage::TopView::render(
+                    &world.positions_f64(),
+                    world.triangles(),
+                    &workcell.table,
+                    drape_sim::coverage::TOP_VIEW_PIXEL,
+                );
+                write_file(p, &view.to_png()?)?;
+            }
+            if json {
+                return Ok(print_json(&report));
+            }
+            out!(
+                "towel {instance} seed {seed}: coverage {:.1}% before, {:.1}% after ({:.1} s simulated)",
+                100.0 * report.coverage_before.ratio,
+                100.0 * report.coverage_after.ratio,
+                report.simulated_s
+            );
+            Ok(Exit::Ok)
+        }
+        SimCommand::Script { script, shape, configuration, instance, seed } => {
+            let text = std::fs::read_to_string(&script).map_err(|source| SimError::Io { path: script.clone(), source })?;
+            let parsed: drape_sim::baxter::GripperScript = serde_json::from_str(&text)
+                .map_err(|e| SimError::Script(format!("{}: {e} (expected a GripperScript as JSON)", script.display())))?;
+            parsed.validate()?;
+            let spec = GarmentSpec::get(shape, instance)?;
+            let (mut world, _) = drape_sim::hang(&spec, configuration, seed, workcell, &SceneOptions::default())?;
+            let mut rng = drape_sim::seeded_rng(seed);
+            let execution = drape_sim::baxter::execute(
+                &mut world,
+                &parsed,
+                workcell,
+                &Noise::XTION,
+                &mut drape_sim::baxter::NearestPoint,
+                &mut rng,
+            )?;
+            if json {
+                return Ok(print_json(&execution));
+            }
+            let pct = |c: Option<drape_sim::coverage::Coverage>| c.map_or("-".into(), |c| format!("{:.1}%", 100.0 * c.ratio));
+            out!(
+                "executed {:.1} s: coverage {} before, {} after; {} events{}",
+                execution.duration,
+                pct(execution.coverage_before),
+                pct(execution.coverage_after),
+                execution.events.len(),
+                if execution.missed_a_grasp() { " (a gripper closed on nothing)" } else { "" }
+            );
+            Ok(Exit::Ok)
+        }
+    }
+}
