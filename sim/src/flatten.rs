@@ -86,10 +86,10 @@ pub fn flatten_towel(
     let d_guess = [r0[0], r0[1] + 0.25 - 0.5 * long, above(lift - 0.7 * long)];
     // Stretch and lay: the long edge held across base y, the towel hanging a short side below it,
     // laid from x_end + short back to x_end just inside the near edge.
-    let x_end = table.near_edge_x() + 0.06;
+    let x_end = table.near_edge_x() + 0.10;
     let half = 0.45 * long;
     let z_hang = top + short + 0.03;
-    let lay_z = top + 0.012;
+    let lay_z = top + 0.03;
     let s = |t: f64, p: [f64; 3]| PoseSample { t, pose: down_pose(p) };
     // Phase 1: the second and the third grasp.
     let grasps = GripperScript {

@@ -1,0 +1,87 @@
+//! Physics checks of the garment simulator (issue 6, "Must show").
+
+use std::sync::Arc;
+
+use drape_core::{Arm, Configuration, Shape};
+use drape_robot::Workcell;
+use drape_sim::scene::{self, flat_positions, job_rng};
+use drape_sim::{GarmentSpec, SceneOptions, SimSettings, World};
+use nalgebra::{Isometry3, Translation3};
+
+#[test]
+fn a_towel_hung_from_a_corner_hangs_its_diagonal_below_the_grasp() {
+    let spec = GarmentSpec::get(Shape::Towel, 4).unwrap();
+    let garment = Arc::new(spec.build().unwrap());
+    let [w, h] = garment.flat_size();
+    let diagonal = (w * w + h * h).sqrt();
+    // Flat in the air, no table; grasp the corner at flat (w, h) alone (fingers narrower than a
+    // mesh cell), so that it hangs from a point. A point carries the towel's whole weight on the
+    // corner's edges: 960 Hz keeps their stretch under 3% (the default 480 Hz, made for grasps that
+    // spread the load over a pinch, reaches 5%).
+    let positions = flat_positions(&garment, [0.5, 0.0, 1.0], 0.3, 0.0);
+    let settings = SimSettings { finger_radius: 0.01, rate_hz: 960.0, ..SimSettings::default() };
+    let mut world = World::new(garment.clone(), &positions, None, settings).unwrap();
+    let corner = garment.nearest_front_vertex([w, h]);
+    let p = world.positions()[corner as usize];
+    world
+        .set_gripper_pose(Arm::Right, Isometry3::from_parts(Translation3::new(p.x, p.y, p.z), drape_sim::physics::hold_orientation()))
+        .unwrap();
+    assert_eq!(world.close_gripper(Arm::Right).unwrap(), 1);
+    world.set_extra_damping(3.0);
+    let settled = world.settle(8.0, 0.02, 0.25).unwrap();
+    let (_, low) = world.lowest_vertex();
+    let lateral = ((low[0] - p.x).powi(2) + (low[1] - p.y).powi(2)).sqrt();
+    let drop = p.z - low[2];
+    println!("corner hang: settled {settled} at {:.2} s, drop {drop:.3} m (diagonal {diagonal:.3}), {lateral:.3} m off the vertical, stretch {:.3}", world.time(), world.measured_stretch());
+    assert!(settled, "the towel did not come to rest");
+    // A draped cloth curls about its diagonal, so the far corner hangs a few degrees off the
+    // vertical (about 6 degrees here); a sheet that did not drape would hang straight.
+    assert!(lateral < 0.12 * diagonal, "lowest point {lateral:.3} m off the vertical");
+    assert!((drop - diagonal).abs() < 0.06 * diagonal, "drop {drop:.3} m, diagonal {diagonal:.3} m");
+    let stretch = world.measured_stretch();
+    assert!(stretch < 1.04, "edge stretch {stretch:.3}");
+    let lowest = world.lowest_vertex().0;
+    let far = garment.nearest_front_vertex([0.0, 0.0]);
+    assert_eq!(lowest, far, "the opposite corner is lowest");
+}
+
+#[test]
+fn a_dropped_garment_rests_on_the_table_not_through_it() {
+    let cell = Workcell::default_lab();
+    let table = &cell.table;
+    let garment = Arc::new(GarmentSpec::get(Shape::Tshirt, 1).unwrap().build().unwrap());
+    let opts = SceneOptions::default();
+    let mut rng = job_rng(5, &[1]);
+    let world = scene::drop_crumpled(garment, table, &opts, &mut rng).unwrap();
+    let top = table.top_z();
+    let mut on_table = 0;
+    for p in world.positions() {
+        if table.contains_xy(p.x, p.y) {
+            assert!(p.z > top - 0.002, "vertex at z = {:.4} is inside the table (top {top})", p.z);
+            on_table += 1;
+        }
+    }
+    assert!(on_table > world.positions().len() / 2, "most of the garment lies over the table");
+    // At rest, low on the table.
+    let high = world.positions().iter().map(|p| p.z).fold(f64::MIN, f64::max);
+    assert!(high < top + 0.15, "highest point {high:.3} m");
+    assert!(world.max_speed() < 0.3, "still moving at {:.3} m/s", world.max_speed());
+    let c = world.coverage().unwrap();
+    assert!(c.ratio > 0.2 && c.ratio < 0.95, "crumpled coverage {:.3}", c.ratio);
+}
+
+#[test]
+fn the_same_seed_gives_the_same_hang() {
+    let cell = Workcell::default_lab();
+    let spec = GarmentSpec::get(Shape::Towel, 4).unwrap();
+    let opts = SceneOptions { settle_time: 1.0, ..SceneOptions::default() };
+    let c = Configuration::new(5).unwrap();
+    let (wa, a) = drape_sim::hang(&spec, c, 11, &cell, &opts).unwrap();
+    let (wb, b) = drape_sim::hang(&spec, c, 11, &cell, &opts).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(wa.positions(), wb.positions());
+    let (_, other) = drape_sim::hang(&spec, c, 12, &cell, &opts).unwrap();
+    assert_ne!(a.lowest_point, other.lowest_point);
+    assert_eq!(a.vertices, spec.build().unwrap().vertex_count());
+    assert!(a.caught > 0);
+}

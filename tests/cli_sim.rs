@@ -1,0 +1,89 @@
+//! `drape sim ...` end to end.
+
+use std::process::Command;
+
+fn drape(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_drape")).args(args).output().expect("drape runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn segments_are_exported_as_json_and_as_a_table() {
+    let (code, stdout, stderr) = drape(&["sim", "segments", "--shape", "tshirt", "--format", "json"]);
+    assert_eq!(code, 0, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let segs = v["segments"].as_array().unwrap();
+    assert_eq!(segs.len(), 10);
+    assert_eq!(segs[0]["configuration"], 1);
+    assert_eq!(segs[0]["name"], "left-sleeve");
+    let [w, h] = [v["flat_size"][0].as_f64().unwrap(), v["flat_size"][1].as_f64().unwrap()];
+    for s in segs {
+        let (u, vv) = (s["centre"][0].as_f64().unwrap(), s["centre"][1].as_f64().unwrap());
+        assert!((0.0..=w).contains(&u) && (0.0..=h).contains(&vv));
+    }
+    let (code, stdout, _) = drape(&["sim", "segments", "--shape", "towel"]);
+    assert_eq!(code, 0);
+    assert!(stdout.contains("bottom-right"), "{stdout}");
+}
+
+#[test]
+fn hang_prints_the_issue_object_and_writes_the_depth_image() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("depth.png");
+    let png_arg = png.to_str().unwrap();
+    let (code, stdout, stderr) = drape(&[
+        "sim", "hang", "--shape", "towel", "--configuration", "2", "--instance", "4", "--seed", "3", "--depth-png", png_arg,
+        "--format", "json",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(v["shape"], "towel");
+    assert_eq!(v["configuration"], 2);
+    assert_eq!(v["instance"], 4);
+    for key in ["flat_size", "grasp_flat"] {
+        assert_eq!(v[key].as_array().unwrap().len(), 2, "{key}");
+    }
+    for key in ["grasp", "lowest_point"] {
+        assert_eq!(v[key].as_array().unwrap().len(), 3, "{key}");
+    }
+    let (flat_w, flat_h) = (v["flat_size"][0].as_f64().unwrap(), v["flat_size"][1].as_f64().unwrap());
+    assert!((flat_w - 0.3).abs() < 1e-9 && (flat_h - 0.5).abs() < 1e-9);
+    assert!(v["max_stretch"].as_f64().unwrap() >= 1.0);
+    assert!(v["settled"].is_boolean());
+    assert!(v["vertices"].as_u64().unwrap() > 100);
+    let grasp_z = v["grasp"][2].as_f64().unwrap();
+    let low_z = v["lowest_point"][2].as_f64().unwrap();
+    assert!(grasp_z - low_z > 0.3, "the towel hangs below the gripper");
+    // A 640x480 16-bit grayscale PNG (IHDR: width, height, bit depth 16, colour type 0).
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    assert_eq!(u32::from_be_bytes(bytes[16..20].try_into().unwrap()), 640);
+    assert_eq!(u32::from_be_bytes(bytes[20..24].try_into().unwrap()), 480);
+    assert_eq!((bytes[24], bytes[25]), (16, 0));
+    // Same seed, same answer.
+    let (_, again, _) = drape(&[
+        "sim", "hang", "--shape", "towel", "--configuration", "2", "--instance", "4", "--seed", "3", "--format", "json",
+    ]);
+    assert_eq!(again, stdout);
+}
+
+#[test]
+fn bad_input_is_a_usage_error_not_a_panic() {
+    let (code, _, stderr) = drape(&["sim", "hang", "--shape", "towel", "--configuration", "11"]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("1 to 10"), "{stderr}");
+    let (code, _, stderr) = drape(&["sim", "segments", "--shape", "towel", "--instance", "9"]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("instances 1 to 4"), "{stderr}");
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("bad.json");
+    std::fs::write(&script, "{\"right\": [{\"t\": 0, \"pose\": 3}]}").unwrap();
+    let (code, _, stderr) =
+        drape(&["sim", "script", script.to_str().unwrap(), "--shape", "towel", "--configuration", "1"]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("GripperScript"), "{stderr}");
+}
