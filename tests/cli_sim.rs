@@ -36,8 +36,20 @@ fn hang_prints_the_issue_object_and_writes_the_depth_image() {
     let png = dir.path().join("depth.png");
     let png_arg = png.to_str().unwrap();
     let (code, stdout, stderr) = drape(&[
-        "sim", "hang", "--shape", "towel", "--configuration", "2", "--instance", "4", "--seed", "3", "--depth-png", png_arg,
-        "--format", "json",
+        "sim",
+        "hang",
+        "--shape",
+        "towel",
+        "--configuration",
+        "2",
+        "--instance",
+        "4",
+        "--seed",
+        "3",
+        "--depth-png",
+        png_arg,
+        "--format",
+        "json",
     ]);
     assert_eq!(code, 0, "{stderr}");
     let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
@@ -66,7 +78,18 @@ fn hang_prints_the_issue_object_and_writes_the_depth_image() {
     assert_eq!((bytes[24], bytes[25]), (16, 0));
     // Same seed, same answer.
     let (_, again, _) = drape(&[
-        "sim", "hang", "--shape", "towel", "--configuration", "2", "--instance", "4", "--seed", "3", "--format", "json",
+        "sim",
+        "hang",
+        "--shape",
+        "towel",
+        "--configuration",
+        "2",
+        "--instance",
+        "4",
+        "--seed",
+        "3",
+        "--format",
+        "json",
     ]);
     assert_eq!(again, stdout);
 }

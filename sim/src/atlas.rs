@@ -76,6 +76,9 @@ impl Default for AtlasOptions {
     }
 }
 
+/// One run: every segment's offset, the lowest point's, the gripper height, settled.
+type Run = (Vec<[f64; 3]>, [f64; 3], f64, bool);
+
 fn stats(samples: &[[f64; 3]]) -> ([f64; 3], [f64; 3], f64) {
     let n = samples.len().max(1) as f64;
     let mut mean = [0.0; 3];
@@ -105,12 +108,13 @@ pub fn hanging_atlas(
     if opts.instances.is_empty() || opts.seeds == 0 {
         return Err(SimError::param("atlas", "needs at least one instance and one seed"));
     }
-    let specs: Vec<GarmentSpec> = opts.instances.iter().map(|&i| GarmentSpec::get(shape, i)).collect::<Result<_, _>>()?;
+    let specs: Vec<GarmentSpec> =
+        opts.instances.iter().map(|&i| GarmentSpec::get(shape, i)).collect::<Result<_, _>>()?;
     let jobs: Vec<(usize, u64)> =
         (0..specs.len()).flat_map(|k| (0..opts.seeds as u64).map(move |s| (k, opts.seed + s))).collect();
     let run = || {
         jobs.par_iter()
-            .map(|&(k, seed)| -> Result<(Vec<[f64; 3]>, [f64; 3], f64, bool), SimError> {
+            .map(|&(k, seed)| -> Result<Run, SimError> {
                 let (world, report) = hang(&specs[k], configuration, seed, workcell, &opts.scene)?;
                 let g = world.gripper_pose(Arm::Right).translation.vector;
                 let segments = Segments::of(world.garment());

@@ -419,7 +419,10 @@ pub fn execute(
 
 /// A pose with the holding orientation at `p`.
 pub fn down_pose(p: [f64; 3]) -> Pose {
-    Pose::from_isometry(&Isometry3::from_parts(Translation3::from(Vector3::from(p)), crate::physics::hold_orientation()))
+    Pose::from_isometry(&Isometry3::from_parts(
+        Translation3::from(Vector3::from(p)),
+        crate::physics::hold_orientation(),
+    ))
 }
 
 /// A pose at `p` pointing down, turned by `yaw` about the vertical.
@@ -438,7 +441,10 @@ mod tests {
 
     #[test]
     fn scripts_are_validated() {
-        let mut s = GripperScript { right: vec![sample(0.0, [0.5, 0.0, 0.3]), sample(1.0, [0.6, 0.0, 0.3])], ..Default::default() };
+        let mut s = GripperScript {
+            right: vec![sample(0.0, [0.5, 0.0, 0.3]), sample(1.0, [0.6, 0.0, 0.3])],
+            ..Default::default()
+        };
         assert!(s.validate().is_ok());
         s.right[1].t = 0.0;
         assert!(s.validate().unwrap_err().to_string().contains("not after"));
@@ -450,7 +456,8 @@ mod tests {
         s.right[1].pose.position[0] = 0.6;
         s.right[1].pose.orientation = [0.0; 4];
         assert!(s.validate().is_err());
-        let bad: Result<GripperScript, _> = serde_json::from_str(r#"{"events":[{"t":"x","arm":"left","action":"close"}]}"#);
+        let bad: Result<GripperScript, _> =
+            serde_json::from_str(r#"{"events":[{"t":"x","arm":"left","action":"close"}]}"#);
         assert!(bad.is_err());
     }
 

@@ -52,11 +52,23 @@ pub struct Noise {
 
 impl Noise {
     /// An Xtion-like sensor.
-    pub const XTION: Noise =
-        Noise { axial: 1.43e-3, baseline: 0.075, disparity_step: 0.125, grazing_deg: 78.0, edge_dropout: 0.5, shadows: true };
+    pub const XTION: Noise = Noise {
+        axial: 1.43e-3,
+        baseline: 0.075,
+        disparity_step: 0.125,
+        grazing_deg: 78.0,
+        edge_dropout: 0.5,
+        shadows: true,
+    };
     /// A perfect sensor: exact depth, no holes.
-    pub const NONE: Noise =
-        Noise { axial: 0.0, baseline: 0.075, disparity_step: 0.0, grazing_deg: 90.0, edge_dropout: 0.0, shadows: false };
+    pub const NONE: Noise = Noise {
+        axial: 0.0,
+        baseline: 0.075,
+        disparity_step: 0.0,
+        grazing_deg: 90.0,
+        edge_dropout: 0.0,
+        shadows: false,
+    };
 }
 
 /// Triangles to render, with what they are.
@@ -87,7 +99,8 @@ impl RenderScene {
             let local = Point3::new(s(1) * half[0], s(2) * half[1], s(4) * half[2]);
             pts.push(pose.transform_point(&local).coords.into());
         }
-        const FACES: [[u32; 4]; 6] = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]];
+        const FACES: [[u32; 4]; 6] =
+            [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]];
         let tris: Vec<[u32; 3]> = FACES.iter().flat_map(|f| [[f[0], f[1], f[2]], [f[0], f[2], f[3]]]).collect();
         self.add_mesh(&pts, &tris, label);
     }
@@ -168,8 +181,9 @@ impl DepthImage {
 
     /// 16-bit grayscale PNG of the depth in millimetres.
     pub fn depth_png(&self) -> Result<Vec<u8>, SimError> {
-        let img: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_raw(self.width, self.height, self.depth_mm.clone())
-            .ok_or_else(|| SimError::Image { path: "<depth>".into(), message: "size mismatch".into() })?;
+        let img: ImageBuffer<Luma<u16>, Vec<u16>> =
+            ImageBuffer::from_raw(self.width, self.height, self.depth_mm.clone())
+                .ok_or_else(|| SimError::Image { path: "<depth>".into(), message: "size mismatch".into() })?;
         crate::coverage::encode_png(&img)
     }
 
@@ -316,7 +330,8 @@ pub fn render(scene: &RenderScene, camera: &Camera, noise: &Noise, rng: &mut imp
                 }
             }
             if let Some((eye, pz)) = &projector {
-                let world = pose.transform_point(&Point3::new((x as f64 - k.cx) / k.fx * z, (y as f64 - k.cy) / k.fy * z, z));
+                let world =
+                    pose.transform_point(&Point3::new((x as f64 - k.cx) / k.fx * z, (y as f64 - k.cy) / k.fy * z, z));
                 let q = eye.inverse_transform_point(&world);
                 let (u, v) = (k.fx * q.x / q.z + k.cx, k.fy * q.y / q.z + k.cy);
                 let (ui, vi) = (u.round() as i64, v.round() as i64);

@@ -37,7 +37,7 @@ pub fn raster_area(points: &[[f64; 2]], triangles: &[[u32; 3]], pixel: f64) -> f
         lo = [lo[0].min(p[0]), lo[1].min(p[1])];
         hi = [hi[0].max(p[0]), hi[1].max(p[1])];
     }
-    if !(pixel > 0.0) || points.is_empty() {
+    if pixel.is_nan() || pixel <= 0.0 || points.is_empty() {
         return 0.0;
     }
     let grid = Grid::new(lo, hi, pixel);
@@ -113,10 +113,11 @@ impl TopView {
     }
 }
 
-pub(crate) fn encode_png<P: image::PixelWithColorType>(img: &ImageBuffer<P, Vec<P::Subpixel>>) -> Result<Vec<u8>, SimError>
+pub(crate) fn encode_png<P: image::PixelWithColorType>(
+    img: &ImageBuffer<P, Vec<P::Subpixel>>,
+) -> Result<Vec<u8>, SimError>
 where
     [P::Subpixel]: image::EncodableLayout,
-    P: image::Pixel,
 {
     let mut bytes = std::io::Cursor::new(Vec::new());
     img.write_to(&mut bytes, image::ImageFormat::Png)

@@ -163,7 +163,9 @@ fn progress_bar(show: bool, len: u64, what: &str) -> ProgressBar {
         return ProgressBar::hidden();
     }
     let bar = ProgressBar::new(len);
-    if let Ok(style) = ProgressStyle::with_template(&format!("{what} {{bar:40}} {{pos}}/{{len}} {{elapsed}} (eta {{eta}})")) {
+    if let Ok(style) =
+        ProgressStyle::with_template(&format!("{what} {{bar:40}} {{pos}}/{{len}} {{elapsed}} (eta {{eta}})"))
+    {
         bar.set_style(style);
     }
     bar
@@ -303,7 +305,10 @@ fn kcnet_job(
         let axis: f64 = rng.random_range(0.0..std::f64::consts::TAU);
         let tilt = crate::camera::standard_normal(&mut rng) * opts.tilt_deg.to_radians();
         let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
-            * UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(Vector3::new(axis.cos(), axis.sin(), 0.0)), tilt);
+            * UnitQuaternion::from_axis_angle(
+                &nalgebra::Unit::new_normalize(Vector3::new(axis.cos(), axis.sin(), 0.0)),
+                tilt,
+            );
         // Rotate about the gripper point.
         let iso = Translation3::from(g) * rot * Translation3::from(-g);
         let mut img = camera::render(&transformed_scene(&world, &iso), camera, &opts.noise, &mut rng);

@@ -13,7 +13,9 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::SimError;
-use crate::baxter::{FineTuneSlot, GripperAction, GripperEvent, GripperScript, NearestPoint, PoseSample, down_pose, execute};
+use crate::baxter::{
+    FineTuneSlot, GripperAction, GripperEvent, GripperScript, NearestPoint, PoseSample, down_pose, execute,
+};
 use crate::camera::Noise;
 use crate::coverage::Coverage;
 use crate::garment::{Dimensions, GarmentSpec};
@@ -141,7 +143,10 @@ pub fn flatten_towel(
     let stretch = GripperScript {
         left: lay(yl, side * half),
         right: lay(yr, -side * half),
-        events: vec![GripperEvent::at(6.3, Arm::Left, GripperAction::Open), GripperEvent::at(6.3, Arm::Right, GripperAction::Open)],
+        events: vec![
+            GripperEvent::at(6.3, Arm::Left, GripperAction::Open),
+            GripperEvent::at(6.3, Arm::Right, GripperAction::Open),
+        ],
         fine_tunes: vec![],
         settle: 2.0,
     };
@@ -152,13 +157,6 @@ pub fn flatten_towel(
     execution.coverage_after = second.coverage_after;
     execution.max_stretch = second.max_stretch;
     let coverage_after = execution.coverage_after.ok_or_else(|| SimError::param("workcell", "no table"))?;
-    let report = Flattening {
-        instance,
-        seed,
-        coverage_before,
-        coverage_after,
-        simulated_s: world.time(),
-        execution,
-    };
+    let report = Flattening { instance, seed, coverage_before, coverage_after, simulated_s: world.time(), execution };
     Ok((world, report))
 }

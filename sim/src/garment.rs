@@ -165,34 +165,142 @@ impl GarmentSpec {
             |w: f64, l: f64, r: f64, leg: f64| Dimensions::Jeans { waist_width: w, length: l, rise: r, leg_width: leg };
         match shape {
             Shape::Towel => vec![
-                spec(1, "cotton terry hand towel", Dimensions::Towel { width: 0.40, length: 0.60 }, fabric(0.42, 3.0e-5, 1.5, 0.6), 0.03),
-                spec(2, "flat-weave kitchen towel", Dimensions::Towel { width: 0.45, length: 0.70 }, fabric(0.20, 1.2e-5, 1.5, 0.5), 0.03),
-                spec(3, "thick terry hand towel", Dimensions::Towel { width: 0.50, length: 0.80 }, fabric(0.50, 4.0e-5, 1.5, 0.6), 0.03),
-                spec(4, "terry guest towel", Dimensions::Towel { width: 0.30, length: 0.50 }, fabric(0.38, 2.5e-5, 1.5, 0.6), 0.03),
+                spec(
+                    1,
+                    "cotton terry hand towel",
+                    Dimensions::Towel { width: 0.40, length: 0.60 },
+                    fabric(0.42, 3.0e-5, 1.5, 0.6),
+                    0.03,
+                ),
+                spec(
+                    2,
+                    "flat-weave kitchen towel",
+                    Dimensions::Towel { width: 0.45, length: 0.70 },
+                    fabric(0.20, 1.2e-5, 1.5, 0.5),
+                    0.03,
+                ),
+                spec(
+                    3,
+                    "thick terry hand towel",
+                    Dimensions::Towel { width: 0.50, length: 0.80 },
+                    fabric(0.50, 4.0e-5, 1.5, 0.6),
+                    0.03,
+                ),
+                spec(
+                    4,
+                    "terry guest towel",
+                    Dimensions::Towel { width: 0.30, length: 0.50 },
+                    fabric(0.38, 2.5e-5, 1.5, 0.6),
+                    0.03,
+                ),
             ],
             Shape::Tshirt => vec![
-                spec(1, "cotton jersey t-shirt, size S", top(0.46, 0.66, 0.18, 0.18, 0.16, 0.08), fabric(0.16, 3.0e-6, 1.5, 0.5), 0.035),
-                spec(2, "cotton jersey t-shirt, size M", top(0.50, 0.70, 0.20, 0.19, 0.17, 0.09), fabric(0.17, 3.5e-6, 1.5, 0.5), 0.035),
-                spec(3, "cotton jersey t-shirt, size L", top(0.54, 0.74, 0.21, 0.21, 0.18, 0.09), fabric(0.19, 4.0e-6, 1.5, 0.5), 0.035),
-                spec(4, "heavy cotton t-shirt, size XL", top(0.58, 0.78, 0.23, 0.22, 0.19, 0.10), fabric(0.21, 6.0e-6, 1.5, 0.5), 0.035),
+                spec(
+                    1,
+                    "cotton jersey t-shirt, size S",
+                    top(0.46, 0.66, 0.18, 0.18, 0.16, 0.08),
+                    fabric(0.16, 3.0e-6, 1.5, 0.5),
+                    0.035,
+                ),
+                spec(
+                    2,
+                    "cotton jersey t-shirt, size M",
+                    top(0.50, 0.70, 0.20, 0.19, 0.17, 0.09),
+                    fabric(0.17, 3.5e-6, 1.5, 0.5),
+                    0.035,
+                ),
+                spec(
+                    3,
+                    "cotton jersey t-shirt, size L",
+                    top(0.54, 0.74, 0.21, 0.21, 0.18, 0.09),
+                    fabric(0.19, 4.0e-6, 1.5, 0.5),
+                    0.035,
+                ),
+                spec(
+                    4,
+                    "heavy cotton t-shirt, size XL",
+                    top(0.58, 0.78, 0.23, 0.22, 0.19, 0.10),
+                    fabric(0.21, 6.0e-6, 1.5, 0.5),
+                    0.035,
+                ),
             ],
             Shape::Shirt => vec![
-                spec(1, "poplin shirt, size S", top(0.50, 0.72, 0.56, 0.22, 0.16, 0.06), fabric(0.15, 8.0e-6, 1.5, 0.4), 0.04),
-                spec(2, "poplin shirt, size M", top(0.54, 0.75, 0.58, 0.23, 0.17, 0.06), fabric(0.15, 8.0e-6, 1.5, 0.4), 0.04),
-                spec(3, "oxford shirt, size L", top(0.58, 0.78, 0.60, 0.24, 0.17, 0.07), fabric(0.17, 1.2e-5, 1.5, 0.45), 0.04),
-                spec(4, "twill shirt, size XL", top(0.62, 0.80, 0.62, 0.25, 0.18, 0.07), fabric(0.17, 1.5e-5, 1.5, 0.45), 0.04),
+                spec(
+                    1,
+                    "poplin shirt, size S",
+                    top(0.50, 0.72, 0.56, 0.22, 0.16, 0.06),
+                    fabric(0.15, 8.0e-6, 1.5, 0.4),
+                    0.04,
+                ),
+                spec(
+                    2,
+                    "poplin shirt, size M",
+                    top(0.54, 0.75, 0.58, 0.23, 0.17, 0.06),
+                    fabric(0.15, 8.0e-6, 1.5, 0.4),
+                    0.04,
+                ),
+                spec(
+                    3,
+                    "oxford shirt, size L",
+                    top(0.58, 0.78, 0.60, 0.24, 0.17, 0.07),
+                    fabric(0.17, 1.2e-5, 1.5, 0.45),
+                    0.04,
+                ),
+                spec(
+                    4,
+                    "twill shirt, size XL",
+                    top(0.62, 0.80, 0.62, 0.25, 0.18, 0.07),
+                    fabric(0.17, 1.5e-5, 1.5, 0.45),
+                    0.04,
+                ),
             ],
             Shape::Sweater => vec![
-                spec(1, "acrylic knit sweater, size S", top(0.50, 0.62, 0.50, 0.20, 0.18, 0.07), fabric(0.30, 6.0e-6, 1.5, 0.6), 0.04),
-                spec(2, "acrylic knit sweater, size M", top(0.54, 0.64, 0.52, 0.21, 0.18, 0.07), fabric(0.32, 6.0e-6, 1.5, 0.6), 0.04),
-                spec(3, "acrylic-nylon sweater, size L", top(0.56, 0.66, 0.54, 0.22, 0.19, 0.08), fabric(0.35, 8.0e-6, 1.5, 0.6), 0.04),
-                spec(4, "chunky knit sweater, size XL", top(0.60, 0.68, 0.56, 0.23, 0.20, 0.08), fabric(0.38, 5.0e-6, 1.5, 0.6), 0.04),
+                spec(
+                    1,
+                    "acrylic knit sweater, size S",
+                    top(0.50, 0.62, 0.50, 0.20, 0.18, 0.07),
+                    fabric(0.30, 6.0e-6, 1.5, 0.6),
+                    0.04,
+                ),
+                spec(
+                    2,
+                    "acrylic knit sweater, size M",
+                    top(0.54, 0.64, 0.52, 0.21, 0.18, 0.07),
+                    fabric(0.32, 6.0e-6, 1.5, 0.6),
+                    0.04,
+                ),
+                spec(
+                    3,
+                    "acrylic-nylon sweater, size L",
+                    top(0.56, 0.66, 0.54, 0.22, 0.19, 0.08),
+                    fabric(0.35, 8.0e-6, 1.5, 0.6),
+                    0.04,
+                ),
+                spec(
+                    4,
+                    "chunky knit sweater, size XL",
+                    top(0.60, 0.68, 0.56, 0.23, 0.20, 0.08),
+                    fabric(0.38, 5.0e-6, 1.5, 0.6),
+                    0.04,
+                ),
             ],
             Shape::Jeans => vec![
-                spec(1, "stretch denim jeans, W28", jeans(0.38, 0.96, 0.25, 0.17), fabric(0.50, 6.0e-5, 1.5, 0.6), 0.04),
+                spec(
+                    1,
+                    "stretch denim jeans, W28",
+                    jeans(0.38, 0.96, 0.25, 0.17),
+                    fabric(0.50, 6.0e-5, 1.5, 0.6),
+                    0.04,
+                ),
                 spec(2, "denim jeans, W30", jeans(0.40, 1.00, 0.26, 0.18), fabric(0.55, 1.0e-4, 1.5, 0.6), 0.04),
                 spec(3, "denim jeans, W32", jeans(0.42, 1.04, 0.27, 0.19), fabric(0.60, 1.2e-4, 1.5, 0.6), 0.04),
-                spec(4, "heavy raw denim jeans, W34", jeans(0.44, 1.06, 0.28, 0.20), fabric(0.62, 1.6e-4, 1.5, 0.6), 0.04),
+                spec(
+                    4,
+                    "heavy raw denim jeans, W34",
+                    jeans(0.44, 1.06, 0.28, 0.20),
+                    fabric(0.62, 1.6e-4, 1.5, 0.6),
+                    0.04,
+                ),
             ],
         }
     }
@@ -329,13 +437,7 @@ fn expected_kind(shape: Shape) -> &'static str {
 /// Jeans in the pattern frame: `W` columns by `L` rows of square cells; the legs occupy the rows
 /// below the crotch, the seat the `rise` rows above it. Front and back panels share the vertices of
 /// the side seams, inseams and crotch; the waist and the leg hems are open.
-fn jeans_mesh(
-    waist: f64,
-    length: f64,
-    rise: f64,
-    leg: f64,
-    s: f64,
-) -> Result<(ClothMesh, Vec<Layer>), String> {
+fn jeans_mesh(waist: f64, length: f64, rise: f64, leg: f64, s: f64) -> Result<(ClothMesh, Vec<Layer>), String> {
     let w = (waist / s).round() as i32;
     let l = (length / s).round() as i32;
     let r = (rise / s).round() as i32;
@@ -357,9 +459,8 @@ fn jeans_mesh(
         j >= crotch || i < g || i >= w - g
     };
     let corner = |i: i32, j: i32| cell(i - 1, j - 1) || cell(i, j - 1) || cell(i - 1, j) || cell(i, j);
-    let boundary = |i: i32, j: i32| {
-        corner(i, j) && !(cell(i - 1, j - 1) && cell(i, j - 1) && cell(i - 1, j) && cell(i, j))
-    };
+    let boundary =
+        |i: i32, j: i32| corner(i, j) && !(cell(i - 1, j - 1) && cell(i, j - 1) && cell(i - 1, j) && cell(i, j));
     // Openings: the waist and the two hems, without the corners where seams end.
     let open = |i: i32, j: i32| {
         let waist = j == l && i > 0 && i < w;

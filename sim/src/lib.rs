@@ -6,15 +6,15 @@ pub mod baxter;
 pub mod camera;
 pub mod coverage;
 pub mod dataset;
-pub mod flatten;
 mod error;
+pub mod flatten;
 pub mod garment;
 pub mod physics;
 pub mod scene;
 pub mod segments;
 
-pub use error::SimError;
 pub use atlas::{Atlas, AtlasOptions, hanging_atlas};
+pub use error::SimError;
 pub use garment::{Dimensions, Fabric, GarmentMesh, GarmentSpec, Layer};
 pub use physics::{SimSettings, World};
 pub use scene::{Hang, SceneOptions, hang};

@@ -68,7 +68,10 @@ impl SimSettings {
             return Err(SimError::param("gravity", format!("{} m/s² is not plausible", self.gravity)));
         }
         if !(self.finger_radius.is_finite() && (0.002..=0.2).contains(&self.finger_radius)) {
-            return Err(SimError::param("finger_radius", format!("{} m must be between 0.002 and 0.2", self.finger_radius)));
+            return Err(SimError::param(
+                "finger_radius",
+                format!("{} m must be between 0.002 and 0.2", self.finger_radius),
+            ));
         }
         if !(self.close_time.is_finite() && (0.0..=5.0).contains(&self.close_time)) {
             return Err(SimError::param("close_time", format!("{} s must be between 0 and 5", self.close_time)));
@@ -143,7 +146,8 @@ impl World {
                 format!("{} positions for a garment of {} vertices", positions.len(), garment.vertex_count()),
             ));
         }
-        let mut cloth = Cloth::new(garment.mesh().clone(), garment.material()).map_err(SimError::cloth("creating the cloth"))?;
+        let mut cloth =
+            Cloth::new(garment.mesh().clone(), garment.material()).map_err(SimError::cloth("creating the cloth"))?;
         cloth.set_positions(positions).map_err(SimError::cloth("placing the cloth (NaN position?)"))?;
         let open = Gripper { pose: Isometry3::identity(), closed: false, closed_at: 0.0, held: Vec::new() };
         let n = positions.len();
@@ -178,9 +182,11 @@ impl World {
     pub fn set_settings(&mut self, settings: SimSettings) -> Result<(), SimError> {
         settings.validate()?;
         if settings.self_collision != self.settings.self_collision {
-            let contact = settings
-                .self_collision
-                .then(|| ClothContactSettings { thickness: 0.002, activation_margin: 0.001, ..Default::default() });
+            let contact = settings.self_collision.then(|| ClothContactSettings {
+                thickness: 0.002,
+                activation_margin: 0.001,
+                ..Default::default()
+            });
             self.cloth.set_contact_settings(contact).map_err(SimError::cloth("changing self-collision"))?;
         }
         self.settings = settings;
@@ -339,7 +345,8 @@ impl World {
         self.update_pins()?;
         let settings = SolverSettings { iterations: self.settings.iterations, ..SolverSettings::default() };
         let gravity = Vec3::new(0.0, 0.0, -self.settings.gravity);
-        let friction = self.table.as_ref().map_or(0.0, |t| (t.friction.max(0.0) * self.garment.spec().fabric.friction).sqrt());
+        let friction =
+            self.table.as_ref().map_or(0.0, |t| (t.friction.max(0.0) * self.garment.spec().fabric.friction).sqrt());
         let mut source = TableContacts { table: self.table.as_ref(), pinned: &self.pinned, friction };
         let time = self.time;
         let report = self
@@ -396,7 +403,8 @@ impl World {
         for k in 1..=steps {
             self.step()?;
             if k % window == 0 {
-                let moved = self.cloth.positions().iter().zip(&mark).map(|(a, b)| a.distance_squared(*b)).fold(0.0, f64::max);
+                let moved =
+                    self.cloth.positions().iter().zip(&mark).map(|(a, b)| a.distance_squared(*b)).fold(0.0, f64::max);
                 if moved <= limit2 {
                     return Ok(true);
                 }
@@ -509,7 +517,8 @@ impl ContactSource for TableContacts<'_> {
         out: &mut Vec<Contact>,
     ) -> Result<(), ClothError> {
         let Some(t) = self.table else { return Ok(()) };
-        let lo = Vec3::new(t.top_center[0] - t.size[0] / 2.0, t.top_center[1] - t.size[1] / 2.0, t.top_z() - t.thickness);
+        let lo =
+            Vec3::new(t.top_center[0] - t.size[0] / 2.0, t.top_center[1] - t.size[1] / 2.0, t.top_z() - t.thickness);
         let hi = Vec3::new(t.top_center[0] + t.size[0] / 2.0, t.top_center[1] + t.size[1] / 2.0, t.top_z());
         let reach = radius + CONTACT_MARGIN;
         for (i, p) in positions.iter().enumerate() {
@@ -568,7 +577,8 @@ mod tests {
     #[test]
     fn hold_orientation_matches_the_authors_quaternion() {
         let q = hold_orientation();
-        let authors = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(0.003789, 0.70195, -0.71221, -0.000454));
+        let authors =
+            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(0.003789, 0.70195, -0.71221, -0.000454));
         assert!(q.angle_to(&authors) < 0.03, "{}", q.angle_to(&authors));
         // Pointing down, fingers along base x.
         assert!((q * Vector3::z() + Vector3::z()).norm() < 1e-9);

@@ -20,10 +20,10 @@ use rand_chacha::ChaCha8Rng;
 use rapier_cloth_core::Vec3;
 use serde::{Deserialize, Serialize};
 
+use crate::SimError;
 use crate::garment::{GarmentMesh, GarmentSpec, Layer};
 use crate::physics::{SimSettings, World, hold_orientation};
 use crate::segments::Segments;
-use crate::SimError;
 
 /// How scenes are run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -358,7 +358,9 @@ fn accordion(pts: &mut [[f64; 3]], d: [f64; 2], lambda: f64, squeeze: f64) {
     // Arc length per unit of t for amplitude a, by quadrature over one period.
     let ratio = |a: f64| {
         let n = 64;
-        (0..n).map(|i| (1.0 + (a * k * (std::f64::consts::TAU * (i as f64 + 0.5) / n as f64).cos()).powi(2)).sqrt()).sum::<f64>()
+        (0..n)
+            .map(|i| (1.0 + (a * k * (std::f64::consts::TAU * (i as f64 + 0.5) / n as f64).cos()).powi(2)).sqrt())
+            .sum::<f64>()
             / n as f64
     };
     let (mut lo, mut hi) = (0.0, 10.0 / k);

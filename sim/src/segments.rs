@@ -105,6 +105,9 @@ fn seeds(shape: Shape, dims: &Dimensions, size: [f64; 2]) -> Vec<(&'static str, 
     }
 }
 
+/// A symmetry of the flat garment.
+type Mirror = Box<dyn Fn([f64; 2]) -> [f64; 2]>;
+
 /// Lloyd iterations of the centroidal Voronoi tessellation.
 const LLOYD_ITERATIONS: usize = 12;
 
@@ -133,7 +136,7 @@ impl Segments {
         // The flat garments are symmetric left-right (towels also top-bottom); the seeds are laid out
         // symmetrically, and each iteration keeps them so (Lloyd's iteration alone drifts away from
         // a symmetric tessellation on a grid).
-        let mut mirrors: Vec<Box<dyn Fn([f64; 2]) -> [f64; 2]>> = vec![Box::new(move |c| [size[0] - c[0], c[1]])];
+        let mut mirrors: Vec<Mirror> = vec![Box::new(move |c| [size[0] - c[0], c[1]])];
         if spec.shape == Shape::Towel {
             mirrors.push(Box::new(move |c| [c[0], size[1] - c[1]]));
         }
@@ -190,7 +193,10 @@ impl Segments {
                 let mut bounds = [[f64::MAX; 2], [f64::MIN; 2]];
                 for &i in &vertices {
                     let f = flat[i as usize];
-                    bounds = [[bounds[0][0].min(f[0]), bounds[0][1].min(f[1])], [bounds[1][0].max(f[0]), bounds[1][1].max(f[1])]];
+                    bounds = [
+                        [bounds[0][0].min(f[0]), bounds[0][1].min(f[1])],
+                        [bounds[1][0].max(f[0]), bounds[1][1].max(f[1])],
+                    ];
                 }
                 Segment {
                     configuration: Configuration::new(k as u8 + 1).expect("ten segments"),
@@ -282,7 +288,11 @@ mod tests {
                 assert!(seg.area > total / 40.0, "{shape} {} is tiny: {}", seg.name, seg.area);
                 // The centre is on the garment: some front vertex lies within a cell of it.
                 let v = g.nearest_front_vertex(seg.centre);
-                assert!(dist2(g.flat()[v as usize], seg.centre).sqrt() < g.spec().spacing * 1.5, "{shape} {}", seg.name);
+                assert!(
+                    dist2(g.flat()[v as usize], seg.centre).sqrt() < g.spec().spacing * 1.5,
+                    "{shape} {}",
+                    seg.name
+                );
             }
             let names: std::collections::BTreeSet<_> = s.segments.iter().map(|x| x.name.clone()).collect();
             assert_eq!(names.len(), 10);

@@ -22,7 +22,10 @@ fn closing_on_nothing_is_reported_and_a_grasp_lifts_cloth() {
     let script = GripperScript {
         right: vec![s(0.0, on), s(0.3, on), s(1.3, [on[0], on[1], on[2] + 0.3])],
         left: vec![s(0.0, off)],
-        events: vec![GripperEvent::at(0.1, Arm::Right, GripperAction::Close), GripperEvent::at(0.1, Arm::Left, GripperAction::Close)],
+        events: vec![
+            GripperEvent::at(0.1, Arm::Right, GripperAction::Close),
+            GripperEvent::at(0.1, Arm::Left, GripperAction::Close),
+        ],
         fine_tunes: vec![],
         settle: 0.2,
     };
@@ -38,10 +41,7 @@ fn closing_on_nothing_is_reported_and_a_grasp_lifts_cloth() {
 fn the_scripted_towel_flattening_flattens() {
     let cell = Workcell::default_lab();
     let (_, report) = drape_sim::flatten::flatten_towel(4, 1, &cell, &SceneOptions::default()).unwrap();
-    println!(
-        "towel 4 seed 1: coverage {:.3} -> {:.3}",
-        report.coverage_before.ratio, report.coverage_after.ratio
-    );
+    println!("towel 4 seed 1: coverage {:.3} -> {:.3}", report.coverage_before.ratio, report.coverage_after.ratio);
     assert!(!report.execution.missed_a_grasp(), "{:?}", report.execution.events);
     assert!(report.coverage_after.ratio > report.coverage_before.ratio);
     assert!(report.coverage_after.ratio > 0.5);

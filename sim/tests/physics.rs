@@ -24,7 +24,10 @@ fn a_towel_hung_from_a_corner_hangs_its_diagonal_below_the_grasp() {
     let corner = garment.nearest_front_vertex([w, h]);
     let p = world.positions()[corner as usize];
     world
-        .set_gripper_pose(Arm::Right, Isometry3::from_parts(Translation3::new(p.x, p.y, p.z), drape_sim::physics::hold_orientation()))
+        .set_gripper_pose(
+            Arm::Right,
+            Isometry3::from_parts(Translation3::new(p.x, p.y, p.z), drape_sim::physics::hold_orientation()),
+        )
         .unwrap();
     assert_eq!(world.close_gripper(Arm::Right).unwrap(), 1);
     world.set_extra_damping(3.0);
@@ -32,7 +35,11 @@ fn a_towel_hung_from_a_corner_hangs_its_diagonal_below_the_grasp() {
     let (_, low) = world.lowest_vertex();
     let lateral = ((low[0] - p.x).powi(2) + (low[1] - p.y).powi(2)).sqrt();
     let drop = p.z - low[2];
-    println!("corner hang: settled {settled} at {:.2} s, drop {drop:.3} m (diagonal {diagonal:.3}), {lateral:.3} m off the vertical, stretch {:.3}", world.time(), world.measured_stretch());
+    println!(
+        "corner hang: settled {settled} at {:.2} s, drop {drop:.3} m (diagonal {diagonal:.3}), {lateral:.3} m off the vertical, stretch {:.3}",
+        world.time(),
+        world.measured_stretch()
+    );
     assert!(settled, "the towel did not come to rest");
     // A draped cloth curls about its diagonal, so the far corner hangs a few degrees off the
     // vertical (about 6 degrees here); a sheet that did not drape would hang straight.

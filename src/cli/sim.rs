@@ -271,7 +271,15 @@ fn run_command(command: SimCommand, format: Format, workcell: &Workcell) -> Resu
                 let conf = p.segment.map_or("-".to_string(), |c| c.to_string());
                 out!(
                     "{:>3} {:<16} x {:+.3} ± {:.3}  y {:+.3} ± {:.3}  z {:+.3} ± {:.3}  (distance {:.3})",
-                    conf, p.name, p.mean[0], p.spread[0], p.mean[1], p.spread[1], p.mean[2], p.spread[2], p.distance
+                    conf,
+                    p.name,
+                    p.mean[0],
+                    p.spread[0],
+                    p.mean[1],
+                    p.spread[1],
+                    p.mean[2],
+                    p.spread[2],
+                    p.distance
                 );
             }
             Ok(Exit::Ok)
@@ -280,12 +288,10 @@ fn run_command(command: SimCommand, format: Format, workcell: &Workcell) -> Resu
             let spec = GarmentSpec::get(shape, instance)?;
             let (world, report) = drape_sim::hang(&spec, configuration, seed, workcell, &SceneOptions::default())?;
             if depth_png.is_some() || mask_png.is_some() {
-                let cam = workcell
-                    .camera(CameraRole::Configuration)
-                    .ok_or_else(|| SimError::InvalidParameter {
-                        name: "workcell".into(),
-                        message: "the workcell has no configuration camera".into(),
-                    })?;
+                let cam = workcell.camera(CameraRole::Configuration).ok_or_else(|| SimError::InvalidParameter {
+                    name: "workcell".into(),
+                    message: "the workcell has no configuration camera".into(),
+                })?;
                 let noise = if no_noise { Noise::NONE } else { Noise::XTION };
                 let mut rng = drape_sim::seeded_rng(seed);
                 let img = camera::render(&RenderScene::of_world(&world), cam, &noise, &mut rng);
@@ -367,7 +373,8 @@ fn run_command(command: SimCommand, format: Format, workcell: &Workcell) -> Resu
             Ok(Exit::Ok)
         }
         SimCommand::Flatten { instance, seed, top_png } => {
-            let (world, report) = drape_sim::flatten::flatten_towel(instance, seed, workcell, &SceneOptions::default())?;
+            let (world, report) =
+                drape_sim::flatten::flatten_towel(instance, seed, workcell, &SceneOptions::default())?;
             if let Some(p) = &top_png {
                 let view = drape_sim::coverage::TopView::render(
                     &world.positions_f64(),
@@ -389,9 +396,11 @@ fn run_command(command: SimCommand, format: Format, workcell: &Workcell) -> Resu
             Ok(Exit::Ok)
         }
         SimCommand::Script { script, shape, configuration, instance, seed } => {
-            let text = std::fs::read_to_string(&script).map_err(|source| SimError::Io { path: script.clone(), source })?;
-            let parsed: drape_sim::baxter::GripperScript = serde_json::from_str(&text)
-                .map_err(|e| SimError::Script(format!("{}: {e} (expected a GripperScript as JSON)", script.display())))?;
+            let text =
+                std::fs::read_to_string(&script).map_err(|source| SimError::Io { path: script.clone(), source })?;
+            let parsed: drape_sim::baxter::GripperScript = serde_json::from_str(&text).map_err(|e| {
+                SimError::Script(format!("{}: {e} (expected a GripperScript as JSON)", script.display()))
+            })?;
             parsed.validate()?;
             let spec = GarmentSpec::get(shape, instance)?;
             let (mut world, _) = drape_sim::hang(&spec, configuration, seed, workcell, &SceneOptions::default())?;
@@ -407,7 +416,8 @@ fn run_command(command: SimCommand, format: Format, workcell: &Workcell) -> Resu
             if json {
                 return Ok(print_json(&execution));
             }
-            let pct = |c: Option<drape_sim::coverage::Coverage>| c.map_or("-".into(), |c| format!("{:.1}%", 100.0 * c.ratio));
+            let pct =
+                |c: Option<drape_sim::coverage::Coverage>| c.map_or("-".into(), |c| format!("{:.1}%", 100.0 * c.ratio));
             out!(
                 "executed {:.1} s: coverage {} before, {} after; {} events{}",
                 execution.duration,
