@@ -392,7 +392,7 @@ fn garnet_job(
     let start = Vector3::new(p.x, p.y, p.z);
     let top = Vector3::new(opts.scene.hold[0], opts.scene.hold[1], workcell.table.top_z() + opts.lift_height);
     world.set_gripper_pose(Arm::Right, Isometry3::from_parts(Translation3::from(start), hold_orientation()))?;
-    world.close_gripper(Arm::Right)?;
+    world.close_gripper_on(Arm::Right, vertex)?;
     // The thesis's 6 s: lift for half the video, hold for a third, let go for the rest.
     let frame_dt = 0.1;
     let total = opts.frames as f64 * frame_dt;

@@ -281,6 +281,23 @@ impl World {
     /// Closes a gripper: catches every free vertex within the finger radius of its point and
     /// returns how many (0: it caught nothing). Closing a closed gripper changes nothing.
     pub fn close_gripper(&mut self, arm: Arm) -> Result<usize, SimError> {
+        self.close_filtered(arm, |_| true)
+    }
+
+    /// Closes a gripper on the cloth around `vertex` only: the free vertices within the finger
+    /// radius of the gripper point that also lie within 1.5 finger radii of `vertex` along the
+    /// cloth. This is a pinch of one layer where it was aimed, not of every fold that happens to lie
+    /// within reach in a crumpled pile.
+    pub fn close_gripper_on(&mut self, arm: Arm, vertex: u32) -> Result<usize, SimError> {
+        if vertex as usize >= self.pinned.len() {
+            return Err(SimError::param("vertex", format!("{vertex} is not a vertex of the garment")));
+        }
+        let near = self.garment.geodesic_from(vertex);
+        let reach = 1.5 * self.settings.finger_radius;
+        self.close_filtered(arm, |i| near[i] <= reach)
+    }
+
+    fn close_filtered(&mut self, arm: Arm, keep: impl Fn(usize) -> bool) -> Result<usize, SimError> {
         let k = arm_index(arm);
         if self.grippers[k].closed {
             return Ok(self.grippers[k].held.len());
@@ -290,7 +307,7 @@ impl World {
         let r2 = self.settings.finger_radius.powi(2);
         let mut held = Vec::new();
         for (i, p) in self.cloth.positions().iter().enumerate() {
-            if self.pinned[i] {
+            if self.pinned[i] || !keep(i) {
                 continue;
             }
             let d = Vector3::new(p.x, p.y, p.z) - centre;

@@ -244,7 +244,8 @@ pub fn hold_height(garment: &GarmentMesh, vertex: u32, table: &Table, opts: &Sce
     (table.top_z() + 0.95 * reach + opts.clearance).clamp(opts.hold[2], opts.hold_max_z.max(opts.hold[2]))
 }
 
-/// Grasps the cloth at `vertex` with `arm` (gripper pointing down onto the vertex), lifts it
+/// Grasps the cloth at `vertex` with `arm` (gripper pointing down onto the vertex, pinching the
+/// layer there: [`World::close_gripper_on`]), lifts it
 /// straight up to the holding height, carries it to the holding point and lets it settle. Returns
 /// how many vertices the gripper caught and whether the garment settled.
 pub fn grasp_and_hang(
@@ -260,7 +261,7 @@ pub fn grasp_and_hang(
         None => opts.hold[2],
     };
     world.set_gripper_pose(arm, Isometry3::from_parts(Translation3::new(p.x, p.y, p.z), hold_orientation()))?;
-    let caught = world.close_gripper(arm)?;
+    let caught = world.close_gripper_on(arm, vertex)?;
     world.advance(world.settings().close_time)?;
     move_gripper(world, arm, [p.x, p.y, z], opts.lift_speed)?;
     move_gripper(world, arm, [opts.hold[0], opts.hold[1], z], opts.lift_speed)?;
