@@ -5,6 +5,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand, ValueEnum};
 
 mod robot;
+mod sim;
 
 /// How results and diagnostics are printed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -50,6 +51,8 @@ struct Cli {
 enum Command {
     /// Baxter's kinematics: fk, ik, collide, import-urdf.
     Robot(robot::RobotArgs),
+    /// The garment simulator: segments, hanging atlas, scenes, datasets, flattening.
+    Sim(sim::SimArgs),
 }
 
 /// Parses the command line and runs the subcommand.
@@ -63,6 +66,7 @@ pub fn main() -> ExitCode {
     };
     let exit: Exit = match cli.command {
         Command::Robot(args) => robot::run(args, cli.format),
+        Command::Sim(args) => sim::run(args, cli.format),
     };
     exit.into()
 }
