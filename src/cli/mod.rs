@@ -4,6 +4,10 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+mod check;
+mod explain;
+mod fmt;
+
 /// How results and diagnostics are printed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Format {
@@ -45,7 +49,14 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-enum Command {}
+enum Command {
+    /// Check strategy files: names, units, types, gripper state, library rules.
+    Check(check::CheckArgs),
+    /// Format strategy files in the canonical layout.
+    Fmt(fmt::FmtArgs),
+    /// Explain a diagnostic code: what, why, an example, the fix.
+    Explain(explain::ExplainArgs),
+}
 
 /// Parses the command line and runs the subcommand.
 pub fn main() -> ExitCode {
@@ -56,6 +67,10 @@ pub fn main() -> ExitCode {
             return if e.use_stderr() { Exit::Usage.into() } else { Exit::Ok.into() };
         }
     };
-    let exit: Exit = match cli.command {};
+    let exit: Exit = match cli.command {
+        Command::Check(args) => check::run(args, cli.format),
+        Command::Fmt(args) => fmt::run(args, cli.format),
+        Command::Explain(args) => explain::run(args, cli.format),
+    };
     exit.into()
 }

@@ -1,0 +1,514 @@
+//! The registry: every diagnostic code of every drape crate, in one table.
+//!
+//! To add a code, add one entry to the `codes!` table below (keep it sorted by id): the variant
+//! name, id, kebab-case name, severity, one-line summary and the What / Why / Example / Fix text
+//! that `drape explain` prints. Then add a golden UI test `tests/ui/<id>-<name>.drape` (the UI test
+//! runner fails for a code without one).
+//!
+//! Ranges: `E01xx` syntax, `E02xx` names, units and types, `E03xx` gripper state and library rules,
+//! `E04xx` kinematics and geometry, `E05xx` imports (thesis CSV) and plan files; `Wxxxx` warnings in
+//! the same ranges.
+
+use std::fmt;
+
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+/// How bad a diagnostic is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Severity {
+    /// The file cannot be trusted on the robot: `drape check` exits 1.
+    Error,
+    /// Probably a mistake, but the strategy is usable.
+    Warning,
+}
+
+impl Severity {
+    /// `error` or `warning`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Severity::Error => "error",
+            Severity::Warning => "warning",
+        }
+    }
+}
+
+/// Everything the registry knows about one code.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CodeInfo {
+    /// Stable id, e.g. `E0101`.
+    pub id: &'static str,
+    /// Stable kebab-case name, e.g. `syntax-error`.
+    pub name: &'static str,
+    /// Severity.
+    pub severity: Severity,
+    /// One line.
+    pub summary: &'static str,
+    /// What the code means.
+    pub what: &'static str,
+    /// Why it matters.
+    pub why: &'static str,
+    /// A small example that triggers it.
+    pub example: &'static str,
+    /// What to change.
+    pub fix: &'static str,
+}
+
+macro_rules! codes {
+    ($(
+        $(#[$doc:meta])*
+        $variant:ident = ($id:literal, $name:literal, $severity:ident) {
+            summary: $summary:literal,
+            what: $what:literal,
+            why: $why:literal,
+            example: $example:literal,
+            fix: $fix:literal $(,)?
+        }
+    ),* $(,)?) => {
+        /// A diagnostic code. [`Code::info`] has its id, name, severity and explanation.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+        pub enum Code {
+            $( $(#[$doc])* $variant, )*
+        }
+
+        impl Code {
+            /// Every code, in id order.
+            pub const ALL: &'static [Code] = &[$(Code::$variant),*];
+
+            /// The registry entry.
+            pub fn info(self) -> &'static CodeInfo {
+                match self {
+                    $( Code::$variant => &CodeInfo {
+                        id: $id,
+                        name: $name,
+                        severity: Severity::$severity,
+                        summary: $summary,
+                        what: $what,
+                        why: $why,
+                        example: $example,
+                        fix: $fix,
+                    }, )*
+                }
+            }
+        }
+    };
+}
+
+impl Code {
+    /// The stable id (`E0101`).
+    pub fn id(self) -> &'static str {
+        self.info().id
+    }
+
+    /// The stable kebab-case name (`syntax-error`).
+    pub fn name(self) -> &'static str {
+        self.info().name
+    }
+
+    /// The severity.
+    pub fn severity(self) -> Severity {
+        self.info().severity
+    }
+
+    /// Looks a code up by id (`E0101`, any case) or name (`syntax-error`).
+    pub fn lookup(key: &str) -> Option<Code> {
+        let key = key.trim();
+        Code::ALL.iter().copied().find(|c| c.id().eq_ignore_ascii_case(key) || c.name() == key)
+    }
+
+    /// The id or name closest to `key`, for "did you mean" hints.
+    pub fn suggest(key: &str) -> Option<Code> {
+        let key = key.trim();
+        Code::ALL
+            .iter()
+            .copied()
+            .map(|c| {
+                let by_id = strsim::jaro_winkler(&key.to_ascii_uppercase(), c.id());
+                let by_name = strsim::jaro_winkler(key, c.name());
+                (by_id.max(by_name), c)
+            })
+            .filter(|(score, _)| *score > 0.8)
+            .max_by(|a, b| a.0.total_cmp(&b.0))
+            .map(|(_, c)| c)
+    }
+}
+
+impl fmt::Display for Code {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.id())
+    }
+}
+
+impl Serialize for Code {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.id())
+    }
+}
+
+impl<'de> Deserialize<'de> for Code {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Code, D::Error> {
+        let s = String::deserialize(d)?;
+        Code::lookup(&s).ok_or_else(|| serde::de::Error::custom(format!("unknown diagnostic code `{s}`")))
+    }
+}
+
+codes! {
+    // ------------------------------------------------------------------ E01xx syntax
+    /// The parser could not read the file.
+    SyntaxError = ("E0101", "syntax-error", Error) {
+        summary: "the text is not valid drape syntax",
+        what: "The parser expected something else at this point of the file: a keyword, a number with \
+               its unit, a name, a bracket. The message says what it expected and what it found. Only \
+               the first syntax error of a file is reported, because everything after it is uncertain.",
+        why: "A file that does not parse cannot be checked at all, so none of its strategies can run.",
+        example: "strategy towel/3 {\n    start right holds lift\n}",
+        fix: "Write what the message expects at the marked place (here: `start right holds at lift`). \
+              `drape fmt` shows the canonical layout of a file once it parses.",
+    },
+    /// The file is binary or not UTF-8.
+    NotText = ("E0102", "not-text", Error) {
+        summary: "the file is not UTF-8 text",
+        what: "The file contains bytes that are not UTF-8 text, or control characters (such as NUL) \
+               that no strategy contains: it is probably binary, truncated in the middle of a \
+               character, or saved in another encoding.",
+        why: "drape reads strategies as UTF-8 text; guessing another encoding could silently change \
+              numbers or names.",
+        example: "strategy towel/3 { start right holds at lift <0xFF byte> }",
+        fix: "Save the file as UTF-8 text, or remove it from the strategy folder if it is not a strategy.",
+    },
+    /// A number literal that is out of range.
+    InvalidNumber = ("E0103", "invalid-number", Error) {
+        summary: "the number cannot be represented",
+        what: "The number is too large (or too small) for a 64-bit float, e.g. `1e999 m`.",
+        why: "An infinite or rounded-away value would reach the robot as nonsense.",
+        example: "const reach = 1e999 m",
+        fix: "Write the number in a unit that keeps it in a sensible range (`8 cm`, `0.08 m`).",
+    },
+
+    // ------------------------------------------------------------------ E02xx names, units, types
+    /// A name that is not defined.
+    UnknownName = ("E0201", "unknown-name", Error) {
+        summary: "the name is not defined here",
+        what: "A name (pose, const, tune, routine, table member, garment field or home pose) is used \
+               but not defined in this file or imported into it.",
+        why: "drape cannot tell which value you meant; a wrong guess would move the robot somewhere else.",
+        example: "use common::{lift}\nstrategy towel/3 {\n    start right holds at lfit\n}",
+        fix: "Fix the spelling (the help shows the closest defined name), define the name, or import it \
+              with `use module::{name}`.",
+    },
+    /// A bare non-zero number where a quantity is expected.
+    MissingUnit = ("E0202", "missing-unit", Error) {
+        summary: "a non-zero number has no unit",
+        what: "Every quantity needs a unit: lengths `m cm mm`, angles `deg rad`, durations `s ms`, \
+               speeds `m/s cm/s mm/s`. Only `0` may be written bare.",
+        why: "`8` could be 8 m or 8 mm: a factor of 1000 in where the gripper goes.",
+        example: "const reach = 8",
+        fix: "Add the unit you mean: `const reach = 8 cm`.",
+    },
+    /// A quantity of the wrong kind.
+    UnitMismatch = ("E0203", "unit-mismatch", Error) {
+        summary: "a quantity has the wrong kind of unit",
+        what: "The place expects one kind of quantity (length, angle, duration, speed) and the value \
+               has another, e.g. a speed where a distance is expected.",
+        why: "Mixing kinds is always a mistake: there is no conversion between a speed and a length.",
+        example: "grasp left at lift approach from above by 10 cm/s",
+        fix: "Use a unit of the expected kind (`by 10 cm`), or the const that holds the right kind.",
+    },
+    /// A unit drape does not know.
+    UnknownUnit = ("E0204", "unknown-unit", Error) {
+        summary: "the unit is not one drape knows",
+        what: "drape knows the units m, cm, mm (length), deg, rad (angle), s, ms (duration) and m/s, \
+               cm/s, mm/s (speed).",
+        why: "An unknown unit has no conversion to SI, so the value is meaningless.",
+        example: "const reach = 8 km",
+        fix: "Use one of the units above (the help suggests the closest one).",
+    },
+    /// A value of the wrong type.
+    TypeMismatch = ("E0205", "type-mismatch", Error) {
+        summary: "a value has the wrong type",
+        what: "The place expects one type (length, vector, direction, pose, orientation, tune, routine) \
+               and the name or expression gives another, e.g. a length const where a pose is expected, \
+               or a tuple with the wrong number of components.",
+        why: "drape does not convert between types: a vector is not a direction, a length is not a pose.",
+        example: "const reach = 8 cm\nstrategy towel/3 {\n    start right holds at reach\n}",
+        fix: "Use a value of the expected type: a `pose` for positions, a `const` with units for \
+              quantities, a unitless tuple or an axis for directions.",
+    },
+    /// Two definitions of one name (or one home pose, one garment).
+    DuplicateDefinition = ("E0206", "duplicate-definition", Error) {
+        summary: "the same name is defined twice",
+        what: "Two declarations (or a declaration and an import) give the same name, or the same arm's \
+               `home` or the same shape's `garment` block, in one scope.",
+        why: "Only one of them could be used, and a reader cannot tell which.",
+        example: "const reach = 8 cm\nconst reach = 10 cm",
+        fix: "Rename or remove one of them.",
+    },
+    /// An imported module that cannot be found.
+    ModuleNotFound = ("E0207", "module-not-found", Error) {
+        summary: "the imported module file does not exist",
+        what: "`use a::b::{...}` looks for `a/b.drape` in the importing file's folder, then in each \
+               parent folder up to the library root (the folder given to `drape check`, or for a file \
+               the nearest folder above it holding `workcell.ron`).",
+        why: "Without the module, none of the names it should define can be checked.",
+        example: "use comon::{lift}",
+        fix: "Fix the module name or move the module into the importing file's folder or a folder above it.",
+    },
+    /// Modules that import each other.
+    ImportCycle = ("E0208", "import-cycle", Error) {
+        summary: "modules import each other in a cycle",
+        what: "Module `a` imports `b` which (directly or through others) imports `a` again.",
+        why: "Definitions in a cycle could depend on themselves; drape keeps imports a tree.",
+        example: "// a.drape\nuse b::{x}\nconst y = 1 cm\n// b.drape\nuse a::{y}\nconst x = 1 cm",
+        fix: "Move the shared definitions into a third module that both import.",
+    },
+    /// A module that does not define an imported name.
+    UnknownImport = ("E0209", "unknown-import", Error) {
+        summary: "the module does not define the imported name",
+        what: "`use common::{name}` names something that `common.drape` does not declare. Modules do \
+               not re-export what they import.",
+        why: "The import cannot be resolved, so every use of the name is unchecked.",
+        example: "use common::{lfit}",
+        fix: "Fix the spelling (the help shows the closest name), or import it from the module that \
+              declares it.",
+    },
+    /// A definition that depends on itself.
+    RecursiveDefinition = ("E0210", "recursive-definition", Error) {
+        summary: "a definition refers to itself",
+        what: "A pose, const or tune is defined in terms of itself, or a routine calls itself \
+               (directly or through other routines).",
+        why: "Its value would be infinite: there is no pose at the end of the chain.",
+        example: "routine lay { do lay }",
+        fix: "Break the cycle: define the value directly, or split the routine.",
+    },
+    /// A strategy header with an unknown shape or configuration.
+    InvalidStrategyId = ("E0211", "invalid-strategy-id", Error) {
+        summary: "the strategy is for an unknown shape or configuration",
+        what: "A strategy header is `strategy SHAPE/N` with SHAPE one of jeans, shirt, sweater, towel, \
+               tshirt (also t-shirt, jean, pant(s)) and N a known configuration from 1 to 10 \
+               (thesis Fig. 6.4).",
+        why: "The runtime picks strategies by the (shape, configuration) that the perception networks \
+              report; any other id can never be chosen.",
+        example: "strategy towl/3 { }\nstrategy towel/11 { }",
+        fix: "Use one of the five shapes and a configuration from 1 to 10.",
+    },
+    /// A value outside its allowed range.
+    InvalidValue = ("E0212", "invalid-value", Error) {
+        summary: "a value is outside its allowed range",
+        what: "A quantity that must be positive is zero or negative (a search radius, a speed, a \
+               distance, a separation), a duration is negative, or a direction or quaternion is zero.",
+        why: "Such a value has no physical meaning (a zero direction points nowhere).",
+        example: "tune snap = search 0 cm",
+        fix: "Give a value in the range the message states.",
+    },
+    /// An import that is never used.
+    UnusedImport = ("W0201", "unused-import", Warning) {
+        summary: "an imported name is never used",
+        what: "A name listed in `use module::{...}` is not used anywhere in the file.",
+        why: "Unused imports make a strategy look as if it depended on something it does not.",
+        example: "use common::{lift, home_left}\nstrategy towel/3 {\n    start right holds at lift\n    ...\n}",
+        fix: "Remove the name from the `use` list.",
+    },
+    /// A quaternion that is not unit length.
+    QuaternionNotNormalised = ("W0202", "quaternion-not-normalised", Warning) {
+        summary: "a quaternion is not unit length and was normalised",
+        what: "`quat (x, y, z, w)` should have length 1; drape divides it by its length. The thesis \
+               authors' CSVs have such quaternions, e.g. (0.5, 0, 0, 0.5).",
+        why: "A non-unit quaternion usually means a typo or a truncated number; normalising it may not \
+              give the orientation you meant.",
+        example: "pose p = (50 cm, 0, 20 cm) quat (0.5, 0, 0, 0.5)",
+        fix: "Write the unit quaternion (here (0.7071, 0, 0, 0.7071)), or use `pointing` / `rpy`.",
+    },
+    /// A strategy file whose path names another strategy.
+    StrategyPathMismatch = ("W0203", "strategy-path-mismatch", Warning) {
+        summary: "the file's path names a different strategy",
+        what: "Library files are laid out as `<shape>/<n>.drape`; this file's path says one strategy and \
+               its header another.",
+        why: "A reviewer (or a script) that opens `towel/4.drape` expects towel/4.",
+        example: "// towel/4.drape\nstrategy towel/3 { ... }",
+        fix: "Rename the file or fix the header.",
+    },
+
+    // ------------------------------------------------------------------ E03xx gripper state, library
+    /// A strategy that does not begin with `start`.
+    MissingStart = ("E0301", "missing-start", Error) {
+        summary: "the strategy does not begin with `start`",
+        what: "The first statement of a strategy must say which arm holds the garment and where: \
+               `start right holds at lift`.",
+        why: "Every later check (who holds the garment, where the grippers are) starts from there.",
+        example: "strategy towel/3 {\n    grasp left at lift\n}",
+        fix: "Add `start ARM holds at POSE` as the first statement.",
+    },
+    /// `start` somewhere other than the first statement of a strategy.
+    MisplacedStart = ("E0302", "misplaced-start", Error) {
+        summary: "`start` is not the first statement of a strategy",
+        what: "`start` describes the state a strategy begins in; it can only be the first statement of \
+               a strategy, once, and never in a routine.",
+        why: "A second `start` would teleport the garment.",
+        example: "routine r {\n    start right holds at lift\n}",
+        fix: "Keep one `start` at the top of each strategy; use `move` to change poses.",
+    },
+    /// Grasp with an arm that already holds.
+    GraspWhileHolding = ("E0303", "grasp-while-holding", Error) {
+        summary: "an arm grasps while it already holds the garment",
+        what: "`grasp ARM` needs an open gripper, but this arm closed on the garment earlier (or holds \
+               it from the start) and has not released it.",
+        why: "The gripper would drag the garment to the new point instead of taking a new grasp.",
+        example: "start right holds at lift\ngrasp right at (50 cm, 0, 0)",
+        fix: "`release` the arm first, or grasp with the other arm.",
+    },
+    /// Release with an arm that does not hold.
+    ReleaseWhileOpen = ("E0304", "release-while-open", Error) {
+        summary: "an arm releases although it holds nothing",
+        what: "`release ARM` opens a gripper that is already open.",
+        why: "It usually means the strategy lost track of which arm holds the garment, so later steps \
+              are probably wrong too.",
+        example: "start right holds at lift\nrelease left",
+        fix: "Release the arm that holds the garment, or remove the statement.",
+    },
+    /// Stretch or slide without both arms holding.
+    NeedsBothHolding = ("E0305", "needs-both-holding", Error) {
+        summary: "stretch or slide needs both arms holding the garment",
+        what: "`stretch` pulls the garment apart between the two grippers and `slide` lays the \
+               stretched garment on the table: both need both arms holding.",
+        why: "With one gripper the arms would just move apart in the air.",
+        example: "start right holds at lift\nstretch to 60 cm along y",
+        fix: "Grasp with the other arm first.",
+    },
+    /// The last holder releases away from the table.
+    GarmentDropped = ("E0306", "garment-dropped", Error) {
+        summary: "the garment is dropped in mid-air",
+        what: "This release opens the last gripper holding the garment while it is not just above the \
+               table top (over the table and at most 5 cm above it).",
+        why: "The garment would fall in a heap, undoing the flattening.",
+        example: "start right holds at (55 cm, 1 cm, 40 cm)\nrelease right",
+        fix: "`slide` the garment onto the table (or move the grippers down to it) before the last release.",
+    },
+    /// A strategy that ends with the garment still held.
+    EndsHolding = ("E0307", "ends-holding", Error) {
+        summary: "the strategy ends with the garment still held",
+        what: "At the end of a strategy no gripper may hold the garment: it must be released on the table.",
+        why: "A flattening that never lets go leaves the garment hanging from the robot.",
+        example: "strategy towel/3 {\n    start right holds at lift\n}",
+        fix: "End with `slide ...` and `release both`, or a `release` over the table.",
+    },
+    /// Two strategies for one (shape, configuration).
+    DuplicateStrategy = ("E0308", "duplicate-strategy", Error) {
+        summary: "two strategies claim the same shape and configuration",
+        what: "Each (shape, configuration) pair may have one strategy in the library; this one was \
+               already defined (the note points at the other definition, possibly in another file).",
+        why: "The runtime could not tell which strategy to run for that configuration.",
+        example: "// towel/3.drape\nstrategy towel/3 { ... }\n// towel/3b.drape\nstrategy towel/3 { ... }",
+        fix: "Remove one of them, or fix the header of the one meant for another configuration.",
+    },
+    /// The library misses (shape, configuration) pairs.
+    MissingStrategies = ("E0309", "missing-strategies", Error) {
+        summary: "the library has no strategy for some shape/configuration pairs",
+        what: "With `--require-complete`, every one of the 50 pairs (5 shapes x 10 known \
+               configurations) needs a strategy; the message lists the missing ones.",
+        why: "When perception recognises a missing pair at run time, the robot has nothing to do.",
+        example: "drape check --require-complete strategies/   # with only towel/3 written",
+        fix: "Write the missing strategies (`strategies/<shape>/<n>.drape`), or drop \
+              `--require-complete` while the library is incomplete.",
+    },
+    /// A separation larger than the garment allows.
+    OverStretch = ("E0310", "over-stretch", Error) {
+        summary: "the grippers pull the garment further apart than it allows",
+        what: "While both arms hold the garment, their distance exceeds the `max_stretch` of the \
+               garment block for this shape.",
+        why: "The garment would tear or be pulled out of a gripper.",
+        example: "garment towel { max_stretch 80 cm }\n...\nstretch to 90 cm along y",
+        fix: "Stretch less, or raise `max_stretch` if the garment really is that large.",
+    },
+    /// A stretch whose direction is undefined.
+    StretchAmbiguous = ("E0311", "stretch-ambiguous", Error) {
+        summary: "the grippers are level along the stretch axis",
+        what: "`stretch ... along AXIS` moves the gripper that is further along AXIS in +AXIS and the \
+               other in -AXIS. Here both grippers are at the same coordinate along the axis, so \
+               \"apart\" is undefined.",
+        why: "Guessing could cross the arms.",
+        example: "start right holds at (50 cm, 0, 30 cm), left at (50 cm, 0, 20 cm)\n...\nstretch to 60 cm along y",
+        fix: "Stretch along the axis the grippers are separated on, or move them apart first.",
+    },
+    /// A stretch that would bring the grippers together.
+    StretchInward = ("E0312", "stretch-inward", Error) {
+        summary: "the stretch would bring the grippers closer together",
+        what: "`stretch to SEP` with SEP smaller than the grippers' current separation along the axis \
+               (or `stretch by` a negative distance).",
+        why: "That slackens the garment instead of stretching it: a sign or unit mistake, most often.",
+        example: "stretch to 20 cm along y   // the grippers are 40 cm apart",
+        fix: "Give a larger separation, or use `move` if the arms should come together.",
+    },
+    /// An arm given twice, or both arms sent to one point.
+    ArmConflict = ("E0313", "arm-conflict", Error) {
+        summary: "one statement gives an arm two targets, or both arms one point",
+        what: "A `move` names an arm twice (also through `both`), `start` gives the holder a second \
+               pose, or `move both to POSE` sends both grippers to the same point.",
+        why: "An arm can go to one place at a time, and two grippers cannot occupy one point.",
+        example: "move left to home, left to lift\nmove both to lift",
+        fix: "Give each arm one target: `move left to p, right to q`; `move both` works with `home` and `by`.",
+    },
+    /// A fine-tune whose max correction exceeds its search radius.
+    MaxExceedsSearch = ("W0301", "max-exceeds-search", Warning) {
+        summary: "the fine-tune's max correction is larger than its search radius",
+        what: "Only cloud points within the search radius are candidates, so the correction can never \
+               exceed it; a larger `max` has no effect.",
+        why: "It usually means the two values were swapped.",
+        example: "tune t = search 3 cm max 10 cm",
+        fix: "Make `max` at most the search radius (`search 10 cm max 3 cm`).",
+    },
+    /// A stretch that cannot be checked against the garment size.
+    UncheckedStretch = ("W0302", "unchecked-stretch", Warning) {
+        summary: "no `garment` block gives this shape's max_stretch",
+        what: "The strategy stretches the garment, but no `garment SHAPE { max_stretch ... }` is in the \
+               strategy's file or the modules it imports, so the separation is not checked.",
+        why: "An over-stretch tears the garment or pulls it out of a gripper.",
+        example: "strategy towel/3 { ... stretch to 60 cm along y ... }   // no garment towel {..}",
+        fix: "Add `garment towel { max_stretch 95 cm }` to the shared module.",
+    },
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn registry_is_well_formed() {
+        // Sorted by range (E01xx, then W01xx, E02xx, W02xx, ...) and by number within it.
+        let key = |c: &Code| (c.id()[1..3].to_string(), c.id().starts_with('W'), c.id()[3..].to_string());
+        let mut sorted = Code::ALL.to_vec();
+        sorted.sort_by_key(key);
+        assert_eq!(sorted, Code::ALL, "keep the table sorted by id");
+        for c in Code::ALL {
+            let i = c.info();
+            assert_eq!(i.id.len(), 5, "{}", i.id);
+            let letter = if i.severity == Severity::Error { "E" } else { "W" };
+            assert!(i.id.starts_with(letter), "{} severity and letter disagree", i.id);
+            assert!(i.id[1..].chars().all(|ch| ch.is_ascii_digit()), "{}", i.id);
+            assert!(i.name.chars().all(|ch| ch.is_ascii_lowercase() || ch == '-'), "{}", i.name);
+            for text in [i.summary, i.what, i.why, i.example, i.fix] {
+                assert!(!text.trim().is_empty(), "{} has an empty explanation", i.id);
+            }
+            assert_eq!(Code::lookup(i.id), Some(*c));
+            assert_eq!(Code::lookup(&i.id.to_lowercase()), Some(*c));
+            assert_eq!(Code::lookup(i.name), Some(*c));
+        }
+        let mut ids: Vec<_> = Code::ALL.iter().map(|c| c.id()).collect();
+        ids.dedup();
+        assert_eq!(ids.len(), Code::ALL.len(), "duplicate ids");
+        let mut names: Vec<_> = Code::ALL.iter().map(|c| c.name()).collect();
+        names.sort();
+        names.dedup();
+        assert_eq!(names.len(), Code::ALL.len(), "duplicate names");
+    }
+
+    #[test]
+    fn suggestions_and_serde() {
+        assert_eq!(Code::suggest("E0310x"), Some(Code::OverStretch));
+        assert_eq!(Code::suggest("garment-droped"), Some(Code::GarmentDropped));
+        assert_eq!(Code::lookup("E9999"), None);
+        let json = serde_json::to_string(&Code::GarmentDropped).unwrap();
+        assert_eq!(json, "\"E0306\"");
+        assert_eq!(serde_json::from_str::<Code>(&json).unwrap(), Code::GarmentDropped);
+        assert!(serde_json::from_str::<Code>("\"E9999\"").is_err());
+    }
+}
