@@ -146,17 +146,24 @@ impl<'a, 'l> Lowerer<'a, 'l> {
         self.steps.push(Step { action, source: Self::source(file, span), called_from: self.calls.clone(), after });
     }
 
-    /// The over-stretch rule, after any step that moves arms while both hold.
-    fn check_stretch(&mut self, file: FileId, span: Span) {
+    /// The distance between the grippers, when both are known.
+    fn separation(&self) -> Option<f64> {
+        let sim = self.sim.as_ref()?;
+        Some(norm(sub(sim.pos.left?, sim.pos.right?)))
+    }
+
+    /// The over-stretch rule, after a step that moves arms while both hold: reported where the
+    /// distance grows past the garment's limit (not again at later steps that keep it).
+    fn check_stretch(&mut self, file: FileId, span: Span, before: Option<f64>) {
         let Some(sim) = &self.sim else { return };
         if !(sim.holding.left && sim.holding.right) {
             return;
         }
-        let (Some(l), Some(r), Some((max, gfile, gspan))) = (sim.pos.left, sim.pos.right, self.max_stretch) else {
+        let (Some(d), Some((max, gfile, gspan))) = (self.separation(), self.max_stretch) else {
             return;
         };
-        let d = norm(sub(l, r));
-        if d > max + 1e-9 {
+        let grew = before.is_none_or(|b| d > b + 1e-9);
+        if d > max + 1e-9 && grew {
             let shape = self.shape.map(|s| s.to_string()).unwrap_or_default();
             self.rule(
                 Diagnostic::new(
@@ -174,6 +181,17 @@ impl<'a, 'l> Lowerer<'a, 'l> {
         }
     }
 
+    /// After a statement that could not be evaluated, the arms it moves are somewhere unknown:
+    /// later position checks on them are skipped rather than reported from a stale position.
+    fn poison(&mut self, arms: &[Arm]) {
+        self.complete = false;
+        if let Some(sim) = &mut self.sim {
+            for a in arms {
+                *sim.pos.get_mut(*a) = None;
+            }
+        }
+    }
+
     fn origin_label(&self, arm: Arm) -> Option<(SourceRef, String)> {
         self.sim.as_ref().map(|s| {
             let o = s.origin.get(arm);
@@ -185,6 +203,7 @@ impl<'a, 'l> Lowerer<'a, 'l> {
 
     fn stmt(&mut self, file: FileId, s: &Node<Stmt>, report: bool) {
         let grippers = self.sim.as_ref().map(|s| s.pos);
+        let before = self.separation();
         let table = self.table.clone();
         let cx = Cx { file, grippers: grippers.as_ref(), arm: None, report, table: &table, in_start: false };
         match &s.node {
@@ -295,7 +314,7 @@ impl<'a, 'l> Lowerer<'a, 'l> {
                         Origin { at: Self::source(file, s.span), what: format!("{a} grasped here") };
                 }
                 self.push_step(action.map(Action::Grasp), file, s.span);
-                self.check_stretch(file, s.span);
+                self.check_stretch(file, s.span, before);
             }
             Stmt::Release { arms } => {
                 let which = arms_of(arms.node);
@@ -361,7 +380,7 @@ impl<'a, 'l> Lowerer<'a, 'l> {
                 };
                 let speed = self.speed(cx, speed.as_ref());
                 let (Ok(axis), Ok((is_to, value)), Ok(speed)) = (axis, value, speed) else {
-                    self.complete = false;
+                    self.poison(&Arm::BOTH);
                     return;
                 };
                 if self.sim.is_none() {
@@ -438,7 +457,7 @@ impl<'a, 'l> Lowerer<'a, 'l> {
                 let action =
                     Action::Stretch(Stretch { axis, from_separation: current, to_separation: target, speed, motion });
                 self.push_step(Some(action), file, s.span);
-                self.check_stretch(file, s.span);
+                self.check_stretch(file, s.span, before);
             }
             Stmt::Slide { over, onto, clauses } => {
                 let edge = match over {
@@ -461,7 +480,7 @@ impl<'a, 'l> Lowerer<'a, 'l> {
                     }
                 }
                 let (Some(edge), Some(end), Ok(speed)) = (edge, end, speed) else {
-                    self.complete = false;
+                    self.poison(&Arm::BOTH);
                     return;
                 };
                 if self.sim.is_none() || !self.both_holding(file, s.span, "slide") {
@@ -491,9 +510,12 @@ impl<'a, 'l> Lowerer<'a, 'l> {
                 sim.pos.right = Some(paths.right.end);
                 let action = Action::Slide(Slide { edge, inward, advance, speed, paths });
                 self.push_step(Some(action), file, s.span);
-                self.check_stretch(file, s.span);
+                self.check_stretch(file, s.span, before);
             }
-            Stmt::Move { targets, speed } => self.move_stmt(cx, file, s.span, targets, speed.as_ref(), report),
+            Stmt::Move { targets, speed } => {
+                self.move_stmt(cx, file, s.span, targets, speed.as_ref(), report);
+                self.check_stretch(file, s.span, before);
+            }
             Stmt::Wait { duration } => {
                 match eval_positive(self.db, self.memo, cx, duration, Kind::Duration, "the wait", true) {
                     Ok(seconds) => self.push_step(Some(Action::Wait { seconds }), file, s.span),
@@ -699,7 +721,8 @@ impl<'a, 'l> Lowerer<'a, 'l> {
             }
         }
         let Ok(speed) = speed else {
-            self.complete = false;
+            let arms: Vec<Arm> = seen.iter().map(|(a, _)| *a).collect();
+            self.poison(&arms);
             return;
         };
         let Some(sim) = &mut self.sim else { return };
@@ -717,7 +740,6 @@ impl<'a, 'l> Lowerer<'a, 'l> {
         let all: Option<Vec<ArmMotion>> = motions.into_iter().collect();
         let action = all.filter(|m| !m.is_empty()).map(|motions| Action::Move(Move { speed, motions }));
         self.push_step(action, file, span);
-        self.check_stretch(file, span);
     }
 }
 

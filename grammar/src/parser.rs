@@ -274,7 +274,13 @@ fn convert_error(e: pest::error::Error<Rule>, text: &str) -> SyntaxError {
         }
     }
     order_expected(&mut expected);
-    let (found, span) = found_at(text, pos);
+    let (found, mut span) = found_at(text, pos);
+    if found == "end of file" {
+        // An empty span at the very end cannot be drawn: point at the last character instead.
+        let end = text.trim_end().len();
+        let last = text[..end].chars().next_back().map_or(0, char::len_utf8);
+        span = Span::new(end - last, end);
+    }
     let wanted = join_alternatives(expected);
     let mut help = None;
     let line_start = text[..floor_boundary(text, pos)].rfind('\n').map_or(0, |i| i + 1);

@@ -1,0 +1,129 @@
+//! Golden UI tests: every `tests/ui/<code>-<name>.drape` file (or `tests/ui/<code>-<name>/` folder,
+//! for cases with several files) is checked, and its rendered diagnostics (no colours, 100
+//! columns) must equal `<same name>.stderr` beside it. `DRAPE_BLESS=1` rewrites the `.stderr`
+//! files. Every code of the registry needs at least one case, and each case must produce the
+//! code its name starts with.
+//!
+//! A line `// ui: require-complete` in a case (in any file of a folder case) checks it with
+//! `--require-complete`.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use drape_compiler::{Options, check};
+use drape_grammar::diagnostics::{Code, HumanRenderer};
+
+fn ui_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/ui")
+}
+
+fn cases() -> Vec<PathBuf> {
+    let dir = ui_dir();
+    let mut out: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("cannot read {}: {e}", dir.display()))
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.is_dir() || p.extension().is_some_and(|e| e == "drape"))
+        .collect();
+    out.sort();
+    out
+}
+
+fn wants_complete(case: &Path) -> bool {
+    let files: Vec<PathBuf> = if case.is_dir() { walk(case) } else { vec![case.to_path_buf()] };
+    files
+        .iter()
+        .any(|f| std::fs::read(f).is_ok_and(|b| String::from_utf8_lossy(&b).contains("// ui: require-complete")))
+}
+
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// The rendered output for one case and the codes it produced.
+fn render(case: &Path) -> (String, Vec<Code>) {
+    let root = ui_dir().canonicalize().expect("tests/ui exists");
+    let case = root.join(case.file_name().expect("a name"));
+    let options =
+        Options { require_complete: wants_complete(&case), display_root: Some(root.clone()), ..Options::default() };
+    let report = check(&[case], &options);
+    let renderer = HumanRenderer::plain();
+    let mut out = String::new();
+    for d in &report.diagnostics {
+        out.push_str(&renderer.render(d, &report.sources));
+    }
+    for p in &report.io_problems {
+        let _ = writeln!(out, "I/O problem: {}", p.message.replace(&format!("{}/", root.display()), ""));
+    }
+    let _ = writeln!(
+        out,
+        "-- {} error(s), {} warning(s), {} strategies passed",
+        report.errors(),
+        report.warnings(),
+        report.strategies.len()
+    );
+    (out, report.diagnostics.iter().map(|d| d.code).collect())
+}
+
+fn expected_path(case: &Path) -> PathBuf {
+    let name = case.file_name().expect("a name").to_string_lossy().into_owned();
+    let stem = name.strip_suffix(".drape").unwrap_or(&name).to_string();
+    case.with_file_name(format!("{stem}.stderr"))
+}
+
+#[test]
+fn golden_ui_tests() {
+    let bless = std::env::var_os("DRAPE_BLESS").is_some_and(|v| v != "0");
+    let mut failures = Vec::new();
+    for case in cases() {
+        let (actual, codes) = render(&case);
+        let name = case.file_name().expect("a name").to_string_lossy().into_owned();
+        let id = &name[..name.len().min(5)];
+        if let Some(code) = Code::lookup(id)
+            && !codes.contains(&code)
+        {
+            failures.push(format!("{name}: does not produce {id} (it produced {codes:?})"));
+        }
+        let expected_file = expected_path(&case);
+        if bless {
+            std::fs::write(&expected_file, &actual).expect("write .stderr");
+            continue;
+        }
+        match std::fs::read_to_string(&expected_file) {
+            Ok(expected) if expected == actual => {}
+            Ok(expected) => failures.push(format!(
+                "{name}: output differs from {}\n--- expected\n{expected}\n--- actual\n{actual}",
+                expected_file.display()
+            )),
+            Err(_) => {
+                failures.push(format!("{name}: no {} (run with DRAPE_BLESS=1)\n{actual}", expected_file.display()))
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{} UI test(s) failed:\n\n{}", failures.len(), failures.join("\n\n"));
+}
+
+#[test]
+fn every_code_has_a_ui_test() {
+    let names: Vec<String> =
+        cases().iter().map(|c| c.file_name().expect("a name").to_string_lossy().into_owned()).collect();
+    let missing: Vec<String> = Code::ALL
+        .iter()
+        .filter(|c| !names.iter().any(|n| n.starts_with(&format!("{}-", c.id()))))
+        .map(|c| format!("{} ({}): add tests/ui/{}-{}.drape", c.id(), c.name(), c.id(), c.name()))
+        .collect();
+    assert!(missing.is_empty(), "codes without a UI test:\n{}", missing.join("\n"));
+    for n in &names {
+        let id = &n[..n.len().min(5)];
+        assert!(Code::lookup(id).is_some(), "{n}: a UI test must start with a registry code");
+    }
+}
