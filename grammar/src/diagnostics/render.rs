@@ -34,6 +34,10 @@ impl HumanRenderer {
         let theme = if self.color { GraphicalTheme::unicode() } else { GraphicalTheme::unicode_nocolor() };
         let handler = GraphicalReportHandler::new_themed(theme)
             .with_width(self.width)
+            // File names such as `E0201-no-home.drape` must not be split at their hyphens.
+            .with_break_words(false)
+            .with_word_separator(textwrap::WordSeparator::AsciiSpace)
+            .with_word_splitter(textwrap::WordSplitter::NoHyphenation)
             .with_links(false)
             .with_urls(false)
             .without_syntax_highlighting();
