@@ -194,6 +194,11 @@ pub(crate) struct FileData {
     /// Direct imports: the module and the `use` item's span.
     pub(crate) imports: Vec<(FileId, Span)>,
     pub(crate) imports_resolved: bool,
+    /// A `use` of this file found no module, or a module that does not parse.
+    pub(crate) imports_broken: bool,
+    /// Some file of the import closure has broken imports: a missing `home` may be defined in
+    /// what could not be read, so it is not reported.
+    pub(crate) homes_uncertain: bool,
     pub(crate) workcell: Rc<Workcell>,
 }
 
@@ -435,6 +440,8 @@ impl<'l> Db<'l> {
             garments: HashMap::new(),
             imports: Vec::new(),
             imports_resolved: false,
+            imports_broken: false,
+            homes_uncertain: false,
             workcell,
         });
         if let Some(ast) = ast {
@@ -523,6 +530,9 @@ impl<'l> Db<'l> {
             let module = self.find_module(file, u, item.span);
             if let Some(m) = module {
                 self.files[file.0 as usize].imports.push((m, item.span));
+            }
+            if module.is_none_or(|m| self.file(m).ast.is_none()) {
+                self.files[file.0 as usize].imports_broken = true;
             }
             for name in &u.names {
                 let decl = module.and_then(|m| self.import_name(file, m, u, name));
@@ -741,6 +751,7 @@ impl<'l> Db<'l> {
             }
             self.files[f].homes = homes;
             self.files[f].garments = garments;
+            self.files[f].homes_uncertain = closure.iter().any(|c| self.file(*c).imports_broken);
             for (first, again) in conflicts {
                 let a = self.decl(again).clone();
                 let b = self.decl(first).clone();

@@ -761,6 +761,7 @@ fn eval_home(db: &mut Db, memo: &mut Memo, cx: Cx, span: Span) -> Ev<PoseVal> {
     };
     match db.file(cx.file).homes[arm as usize] {
         Some(h) => eval_named_pose(db, memo, cx, h, span),
+        None if db.file(cx.file).homes_uncertain => Err(Fail::Bad),
         None if cx.report => {
             let d = no_home(db, cx.file, arm, span);
             db.report(d);

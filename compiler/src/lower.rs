@@ -896,7 +896,7 @@ fn start_state(l: &mut Lowerer, file: FileId, s: &Node<Stmt>) -> Option<StartSta
         }
         None => match eval_pose_home(l, cx.for_arm(free)) {
             Ok(v) => Some(v),
-            Err(Fail::NoHome(_)) => {
+            Err(Fail::NoHome(_)) if !l.db.file(file).homes_uncertain => {
                 let name = l.db.sources.get(file).map(|f| f.name().to_string()).unwrap_or_default();
                 l.db.report(
                     Diagnostic::new(Code::UnknownName, format!("the {free} arm has no start pose"))
@@ -908,7 +908,7 @@ fn start_state(l: &mut Lowerer, file: FileId, s: &Node<Stmt>) -> Option<StartSta
                 l.complete = false;
                 None
             }
-            Err(Fail::Bad) => {
+            Err(_) => {
                 l.complete = false;
                 None
             }

@@ -115,7 +115,7 @@ mod tests {
         assert_eq!(unit("deg").unwrap().1.to_si(180.0), std::f64::consts::PI);
         assert_eq!(unit("km"), None);
         assert_eq!(suggest("CM", None), Some("cm"));
-        assert_eq!(suggest("km", Some(Kind::Length)), Some("m"));
+        assert_eq!(suggest("cms", Some(Kind::Length)), Some("cm"));
         assert_eq!(suggest("degs", None), Some("deg"));
         assert_eq!(suggest("cm/sec", Some(Kind::Speed)), Some("cm/s"));
         assert_eq!(suggest("parsec", None), None);
