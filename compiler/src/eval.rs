@@ -542,10 +542,14 @@ pub(crate) fn eval_vector(db: &mut Db, memo: &mut Memo, cx: Cx, v: &Node<ast::Ve
                 Value::Vector(a) => Ok(if *negated { a.map(|x| -x) } else { a }),
                 ref other => {
                     let f = mismatch(db, cx, name, d, "a vector", other, Code::TypeMismatch);
-                    if matches!(other, Value::Direction(_)) && cx.report {
-                        if let Some(last) = db.diagnostics.last_mut() {
-                            last.help = Some("a unitless tuple is a direction; give lengths to make it a vector, e.g. `(0, 0, 10 cm)`".into());
-                        }
+                    if matches!(other, Value::Direction(_))
+                        && cx.report
+                        && let Some(last) = db.diagnostics.last_mut()
+                    {
+                        last.help = Some(
+                            "a unitless tuple is a direction; give lengths to make it a vector, e.g. `(0, 0, 10 cm)`"
+                                .into(),
+                        );
                     }
                     Err(f)
                 }
@@ -920,19 +924,19 @@ pub(crate) fn check_file_decls(db: &mut Db, memo: &mut Memo, file: FileId) {
         let id = ids.get(&i).copied();
         match &decl.kind.node {
             DeclKind::Pose { value, .. } => {
-                if let Some(id) = id {
-                    if memo.enter(db, id, None) {
-                        let _ = eval_pose(db, memo, cx, value);
-                        memo.leave(id);
-                    }
+                if let Some(id) = id
+                    && memo.enter(db, id, None)
+                {
+                    let _ = eval_pose(db, memo, cx, value);
+                    memo.leave(id);
                 }
             }
             DeclKind::Home { arm, value } => {
-                if let Some(id) = id {
-                    if memo.enter(db, id, None) {
-                        let _ = eval_pose(db, memo, cx.for_arm(arm.node.arm()), value);
-                        memo.leave(id);
-                    }
+                if let Some(id) = id
+                    && memo.enter(db, id, None)
+                {
+                    let _ = eval_pose(db, memo, cx.for_arm(arm.node.arm()), value);
+                    memo.leave(id);
                 }
             }
             DeclKind::Const { .. } => {

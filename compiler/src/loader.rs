@@ -136,9 +136,7 @@ pub(crate) fn normalize(path: &Path) -> PathBuf {
                     continue;
                 }
                 let ends_in_parent = out.components().next_back().is_some_and(|l| l == Component::ParentDir);
-                if out.as_os_str().is_empty() || ends_in_parent {
-                    out.push("..");
-                } else if !out.pop() {
+                if out.as_os_str().is_empty() || ends_in_parent || !out.pop() {
                     out.push("..");
                 }
             }

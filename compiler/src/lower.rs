@@ -731,10 +731,10 @@ impl<'a, 'l> Lowerer<'a, 'l> {
             *sim.orient.get_mut(m.arm) = m.target.orientation;
         }
         for (i, m) in motions.iter().enumerate() {
-            if m.is_none() {
-                if let Some((arm, _)) = seen.get(i) {
-                    *sim.pos.get_mut(*arm) = None;
-                }
+            if m.is_none()
+                && let Some((arm, _)) = seen.get(i)
+            {
+                *sim.pos.get_mut(*arm) = None;
             }
         }
         let all: Option<Vec<ArmMotion>> = motions.into_iter().collect();

@@ -1,7 +1,5 @@
 //! What strategies mean: the checked IR's numbers, and which rules fire where.
 
-use std::path::PathBuf;
-
 use drape_compiler::ir::{Action, Correction, Orientation, TableEdge};
 use drape_compiler::{MemoryLoader, Options, Report, check, check_with};
 use drape_core::Arm;
@@ -331,7 +329,7 @@ fn file_system_roots_and_workcells() {
     assert!(r.diagnostics.is_empty(), "{:?}", r.diagnostics);
     let Action::Slide(sl) = &r.strategies[0].steps[2].action else { panic!() };
     assert!((sl.paths.left.end[2] + 0.115).abs() < 1e-9);
-    let r = check(&[PathBuf::from(dir.path().join("missing"))], &Options::default());
+    let r = check(&[dir.path().join("missing")], &Options::default());
     assert_eq!(r.io_problems.len(), 1);
 }
 
@@ -379,18 +377,31 @@ fn the_example_library_passes() {
         assert!(!s.docs.is_empty(), "{} has docs", s.id);
     }
     assert_eq!(seen.len(), 11, "{seen:?}");
-    // Inside Baxter's comfortable workspace (x 0.3..0.9 m, |y| < 0.7 m, z -0.22..0.6 m).
+    // Every point a gripper is sent to lies inside Baxter's comfortable workspace
+    // (x 0.3..0.9 m, |y| < 0.7 m, z -0.22..0.6 m): targets, pre-grasp and retreat points,
+    // waypoints, and the slide's corners.
     for s in &r.strategies {
+        let mut points = vec![s.start.poses.left.position, s.start.poses.right.position];
         for step in &s.steps {
-            for arm in [step.after.left, step.after.right] {
-                let [x, y, z] = arm.pose.position;
-                assert!(
-                    (0.3..=0.9).contains(&x) && y.abs() < 0.7 && (-0.22..=0.6).contains(&z),
-                    "{}: {:?}",
-                    s.id,
-                    arm.pose.position
-                );
+            points.extend([step.after.left.pose.position, step.after.right.pose.position]);
+            match &step.action {
+                Action::Grasp(g) => {
+                    points.push(g.target.position);
+                    points.extend(g.approach.iter().map(|a| a.pre_grasp));
+                    points.extend(g.retreat.iter().map(|r| r.end));
+                }
+                Action::Move(m) => points.extend(m.motions.iter().flat_map(|a| a.via.iter().map(|v| v.position))),
+                Action::Slide(sl) => points.extend([sl.paths.left.over, sl.paths.right.over]),
+                _ => {}
             }
+        }
+        for [x, y, z] in points {
+            assert!(
+                (0.3..=0.9).contains(&x) && y.abs() < 0.7 && (-0.22..=0.6).contains(&z),
+                "{}: {:?}",
+                s.id,
+                [x, y, z]
+            );
         }
     }
 }

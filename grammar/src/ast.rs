@@ -6,6 +6,9 @@
 //! ignores spans (see [`Node`]). Plain `//` comments are not in the tree: the formatter reads them
 //! from the text ([`crate::comments`]).
 
+// Syntax trees are built once per file and walked a few times: unboxed variants keep them simple.
+#![allow(clippy::large_enum_variant)]
+
 use serde::{Deserialize, Serialize};
 
 use crate::span::Node;

@@ -507,7 +507,7 @@ fn const_expr(c: &ConstExpr) -> String {
 }
 
 fn tuple(t: &Tuple) -> String {
-    let items: Vec<String> = t.items.iter().map(|i| scalar(i)).collect();
+    let items: Vec<String> = t.items.iter().map(scalar).collect();
     format!("({})", items.join(", "))
 }
 

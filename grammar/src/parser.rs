@@ -399,14 +399,13 @@ pub const KEYWORDS: &[&str] = &[
 /// Puts phrases before punctuation and end of file, keeping a stable order.
 fn order_expected(items: &mut [String]) {
     items.sort_by_key(|s| {
-        let rank = if s == "end of file" {
+        if s == "end of file" {
             3
         } else if s.starts_with('`') && !s.contains(' ') {
             if s.chars().nth(1).is_some_and(|c| c.is_ascii_alphabetic()) { 1 } else { 2 }
         } else {
             0
-        };
-        rank
+        }
     });
 }
 

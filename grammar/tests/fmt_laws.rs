@@ -107,7 +107,7 @@ fn canonical_layout() {
     // Too long for one line: each clause on its own.
     let long = format!(
         "strategy towel/3 {{\n    slide onto {} advance 10 cm\n}}\n",
-        "table.near_edge + (1 cm, 0, 0)".repeat(1) + &" + (1 cm, 0, 0)".repeat(5)
+        "table.near_edge + (1 cm, 0, 0)".to_string() + &" + (1 cm, 0, 0)".repeat(5)
     );
     let out = format(&long).unwrap();
     assert!(out.contains("\n        advance 10 cm\n"), "{out}");
