@@ -102,6 +102,9 @@ fn usage_and_io_errors_exit_two() {
     assert_eq!(code(&o), 2);
     assert!(String::from_utf8_lossy(&o.stderr).contains("does-not-exist does not exist"));
     assert_eq!(code(&drape(&["check"], dir.path())), 2, "a path is required");
+    let o = drape(&["check", "."], dir.path());
+    assert_eq!(code(&o), 2, "an empty folder is a mistake, not a pass");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("found no .drape files"));
     assert_eq!(code(&drape(&["check", "--frobnicate", "."], dir.path())), 2);
     assert_eq!(code(&drape(&["check", "--workcell", "nope.ron", "."], dir.path())), 2);
 }

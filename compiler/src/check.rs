@@ -287,6 +287,13 @@ impl<'l> Db<'l> {
                 let mut found = Vec::new();
                 self.walk(path, &mut found, 0);
                 found.sort();
+                if found.is_empty() {
+                    // A CI job pointed at the wrong folder must not pass silently.
+                    self.io_problems.push(IoProblem {
+                        path: path.to_path_buf(),
+                        message: format!("found no .drape files under {}", path.display()),
+                    });
+                }
                 for file in found {
                     if let Some(f) = self.load(&file, root.clone(), None) {
                         self.mark_checked(f);
