@@ -308,7 +308,15 @@ fn convert_error(e: pest::error::Error<Rule>, text: &str) -> SyntaxError {
         } else if found == "end of file" && wanted.contains("`}`") {
             help = Some("a block is not closed: add the missing `}`".to_string());
         }
-        (span, format!("expected {wanted}, found {found}"), format!("expected {wanted}"))
+        // The message has the whole list; a long one would only be repeated beside the code.
+        let label = if wanted.len() <= 60 {
+            format!("expected {wanted}")
+        } else if found == "end of file" {
+            "the file ends here".to_string()
+        } else {
+            format!("unexpected {found}")
+        };
+        (span, format!("expected {wanted}, found {found}"), label)
     };
     SyntaxError { span, message, label, help }
 }

@@ -86,6 +86,8 @@ fn comments_in_awkward_places() {
         "strategy towel/3 {\n    grasp left at p fine_tune search 5 cm // inside the clause\n        max 3 cm\n}\n",
         "strategy towel/3 {}\n// gap\n\n\n\nconst a = 0\n",
         "const a = 1 cm\n\n\n\n// comment\n\nconst b = 2 cm\n",
+        // Found by fuzzing: a unit is a whole word, so this is `10` and a field `x_stretch`.
+        "garment jeans {\n    max_stretch 10x_stretch 75 cm\n}\n",
     ];
     for text in cases {
         check_laws(text).unwrap_or_else(|e| panic!("{e}"));
