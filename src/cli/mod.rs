@@ -6,6 +6,9 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 mod robot;
 mod sim;
+mod check;
+mod explain;
+mod fmt;
 
 /// How results and diagnostics are printed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -53,6 +56,12 @@ enum Command {
     Robot(robot::RobotArgs),
     /// The garment simulator: segments, hanging atlas, scenes, datasets, flattening.
     Sim(sim::SimArgs),
+    /// Check strategy files: names, units, types, gripper state, library rules.
+    Check(check::CheckArgs),
+    /// Format strategy files in the canonical layout.
+    Fmt(fmt::FmtArgs),
+    /// Explain a diagnostic code: what, why, an example, the fix.
+    Explain(explain::ExplainArgs),
 }
 
 /// Parses the command line and runs the subcommand.
@@ -67,6 +76,9 @@ pub fn main() -> ExitCode {
     let exit: Exit = match cli.command {
         Command::Robot(args) => robot::run(args, cli.format),
         Command::Sim(args) => sim::run(args, cli.format),
+        Command::Check(args) => check::run(args, cli.format),
+        Command::Fmt(args) => fmt::run(args, cli.format),
+        Command::Explain(args) => explain::run(args, cli.format),
     };
     exit.into()
 }
