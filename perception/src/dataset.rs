@@ -41,6 +41,26 @@ pub enum WeightClass {
 impl WeightClass {
     /// All classes, in class order.
     pub const ALL: [WeightClass; 3] = [WeightClass::Light, WeightClass::Medium, WeightClass::Heavy];
+
+    /// The lowercase name, as in manifests.
+    pub fn name(self) -> &'static str {
+        match self {
+            WeightClass::Light => "light",
+            WeightClass::Medium => "medium",
+            WeightClass::Heavy => "heavy",
+        }
+    }
+
+    /// The class index (0..3).
+    pub fn index(self) -> usize {
+        self as usize
+    }
+}
+
+impl std::fmt::Display for WeightClass {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// One image of a dataset.
@@ -88,6 +108,26 @@ impl Record {
             weight: None,
         }
     }
+}
+
+impl Record {
+    /// The (shape, configuration) pair, for records with a configuration.
+    pub fn strategy_id(&self) -> Option<drape_core::StrategyId> {
+        self.configuration.map(|configuration| drape_core::StrategyId { shape: self.shape, configuration })
+    }
+}
+
+/// The frames of one GarNet video: its key and the indices of its records, in frame order.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct VideoFrames {
+    /// Garment shape.
+    pub shape: Shape,
+    /// Garment instance.
+    pub instance: u8,
+    /// Video number.
+    pub video: u32,
+    /// Indices into [`Manifest::records`], sorted by frame.
+    pub records: Vec<usize>,
 }
 
 /// An error reading or writing a dataset.
@@ -145,6 +185,63 @@ impl Manifest {
         Ok(Manifest { records })
     }
 
+    /// The garment instances present, sorted.
+    pub fn instances(&self) -> Vec<u8> {
+        let mut v: Vec<u8> = self.records.iter().map(|r| r.instance).collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    }
+
+    /// The videos (records with a video number), ordered by shape, instance, video; frames in
+    /// frame order (records without a frame index keep file order, after the indexed ones).
+    pub fn videos(&self) -> Vec<VideoFrames> {
+        let mut map: std::collections::BTreeMap<(Shape, u8, u32), Vec<usize>> = Default::default();
+        for (i, r) in self.records.iter().enumerate() {
+            if let Some(v) = r.video {
+                map.entry((r.shape, r.instance, v)).or_default().push(i);
+            }
+        }
+        map.into_iter()
+            .map(|((shape, instance, video), mut records)| {
+                records.sort_by_key(|&i| (self.records[i].frame.is_none(), self.records[i].frame));
+                VideoFrames { shape, instance, video, records }
+            })
+            .collect()
+    }
+
+    /// A SHA-256 over the given records (their manifest fields) and the bytes of their image and
+    /// mask files: the training data digest of a model card.
+    pub fn digest(&self, dir: &Path, indices: &[usize]) -> Result<String, DatasetError> {
+        let mut text = String::new();
+        for &i in indices {
+            let Some(r) = self.records.get(i) else { continue };
+            let file_hash = |p: &Path| -> Result<String, DatasetError> {
+                let path = dir.join(p);
+                let bytes = fs::read(&path).map_err(|source| DatasetError::Io { path, source })?;
+                Ok(drape_core::sha256_hex(&bytes))
+            };
+            let mask = match &r.mask {
+                Some(m) => file_hash(m)?,
+                None => String::new(),
+            };
+            text += &format!(
+                "{}|{}|{}|{}|{:?}|{:?}|{:?}|{:?}|{}|{}\n",
+                r.image.display(),
+                r.mask.as_ref().map(|m| m.display().to_string()).unwrap_or_default(),
+                r.shape,
+                r.instance,
+                r.video,
+                r.frame,
+                r.configuration.map(|c| c.get()),
+                r.weight,
+                file_hash(&r.image)?,
+                mask
+            );
+        }
+        Ok(drape_core::sha256_hex(text.as_bytes()))
+    }
+
     /// Writes `DIR/manifest.csv` atomically.
     pub fn save(&self, dir: &Path) -> Result<(), DatasetError> {
         let path = dir.join(MANIFEST);
@@ -182,6 +279,37 @@ mod tests {
         let text = fs::read_to_string(dir.path().join(MANIFEST)).unwrap();
         assert!(text.starts_with("image,mask,shape,instance,video,frame,configuration,weight\n"), "{text}");
         assert_eq!(Manifest::load(dir.path()).unwrap(), m);
+    }
+
+    #[test]
+    fn videos_instances_and_digest() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut m = Manifest::default();
+        for (i, (inst, video, frame)) in [(2, 1, 1), (1, 1, 0), (2, 1, 0), (1, 2, 0)].into_iter().enumerate() {
+            let name = format!("f{i}.png");
+            fs::write(dir.path().join(&name), [i as u8]).unwrap();
+            m.records.push(Record {
+                image: name.into(),
+                mask: None,
+                shape: Shape::Shirt,
+                instance: inst,
+                video: Some(video),
+                frame: Some(frame),
+                configuration: None,
+                weight: None,
+            });
+        }
+        assert_eq!(m.instances(), vec![1, 2]);
+        let v = m.videos();
+        assert_eq!(v.len(), 3);
+        assert_eq!((v[2].instance, v[2].video, v[2].records.clone()), (2, 1, vec![2, 0]));
+        let d = m.digest(dir.path(), &[0, 1]).unwrap();
+        assert_eq!(d, m.digest(dir.path(), &[0, 1]).unwrap());
+        assert_ne!(d, m.digest(dir.path(), &[0, 2]).unwrap());
+        fs::write(dir.path().join("f0.png"), [9u8]).unwrap();
+        assert_ne!(d, m.digest(dir.path(), &[0, 1]).unwrap(), "image bytes are part of the digest");
+        fs::remove_file(dir.path().join("f1.png")).unwrap();
+        assert!(m.digest(dir.path(), &[1]).unwrap_err().to_string().contains("f1.png"));
     }
 
     #[test]

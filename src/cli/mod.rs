@@ -4,6 +4,8 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+mod perception;
+
 /// How results and diagnostics are printed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Format {
@@ -45,7 +47,10 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-enum Command {}
+enum Command {
+    /// GarNet and KCNet: GSM decision rule, preprocessing, training, evaluation.
+    Perception(perception::PerceptionArgs),
+}
 
 /// Parses the command line and runs the subcommand.
 pub fn main() -> ExitCode {
@@ -56,6 +61,8 @@ pub fn main() -> ExitCode {
             return if e.use_stderr() { Exit::Usage.into() } else { Exit::Ok.into() };
         }
     };
-    let exit: Exit = match cli.command {};
+    let exit: Exit = match cli.command {
+        Command::Perception(args) => perception::run(args, cli.format),
+    };
     exit.into()
 }

@@ -1,0 +1,824 @@
+//! `drape perception ...`: GSM decision rule on embeddings, depth preprocessing, training and
+//! evaluation of GarNet and KCNet (the last two need the `torch` feature).
+
+use std::path::{Path, PathBuf};
+
+use clap::{Args, Subcommand, ValueEnum};
+use drape_core::Shape;
+use drape_perception::card::ModelCard;
+use drape_perception::embeddings::EmbeddingSet;
+use drape_perception::gsm::{DecisionRule, GsmRegions};
+use drape_perception::plot::GsmPlot;
+use drape_perception::preprocess::{DepthBand, DepthFrame, Mask, MaskPolarity, Preprocess, Roi, Segmentation};
+
+use super::{Exit, Format};
+
+/// Arguments of `drape perception`.
+#[derive(Debug, Args)]
+pub struct PerceptionArgs {
+    #[command(subcommand)]
+    command: PerceptionCommand,
+}
+
+#[derive(Debug, Subcommand)]
+enum PerceptionCommand {
+    /// Run the GSM early-stop rule on GSM embeddings (the thesis authors' CSV), leave-one-garment-out.
+    GsmEval(GsmEvalArgs),
+    /// Preprocess depth frames (segment, resize, scale) and write the network inputs as PNGs.
+    Preprocess(PreprocessArgs),
+    /// Train GarNet or KCNet on a dataset folder (needs the `torch` feature).
+    Train(TrainArgs),
+    /// Cross-validate leaving one garment instance out, or evaluate a trained model (needs `torch`).
+    Eval(EvalArgs),
+    /// Check a model folder (card, weights size and hash) and print its card.
+    Info {
+        /// The model folder.
+        model: PathBuf,
+    },
+}
+
+/// Thresholds of the GSM decision rule.
+#[derive(Debug, Clone, Args)]
+struct RuleArgs {
+    /// No decision before this many frames.
+    #[arg(long, default_value_t = 20)]
+    min_frames: usize,
+    /// Share of the votes (over all frames so far) one class needs.
+    #[arg(long, default_value_t = 0.8)]
+    vote_share: f64,
+    /// A class region is where the density is at least this percentile of its training points' densities.
+    #[arg(long, default_value_t = 5.0)]
+    region_percentile: f64,
+    /// GSM points are scaled by this before the density estimate.
+    #[arg(long, default_value_t = 10.0)]
+    gsm_scale: f64,
+}
+
+impl RuleArgs {
+    fn rule(&self) -> DecisionRule {
+        DecisionRule {
+            scale: self.gsm_scale,
+            region_percentile: self.region_percentile,
+            min_frames: self.min_frames,
+            vote_share: self.vote_share,
+            ..DecisionRule::default()
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+struct GsmEvalArgs {
+    /// Embeddings CSV (columns no,x,y,shape_labels,video_labels).
+    file: PathBuf,
+    #[command(flatten)]
+    rule: RuleArgs,
+    /// Also draw the GSM (all points, regions fitted on every garment) as SVG.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+}
+
+/// Segmentation and input size.
+#[derive(Debug, Clone, Args)]
+struct SegArgs {
+    /// Keep depth values in NEAR:FAR (frame units: mm for 16-bit, gray levels for 8-bit).
+    #[arg(long, value_parser = parse_band)]
+    band: Option<DepthBand>,
+    /// Region of interest X,Y,WIDTH,HEIGHT in source pixels.
+    #[arg(long, value_parser = parse_roi)]
+    roi: Option<Roi>,
+    /// Keep only the largest connected blob.
+    #[arg(long)]
+    largest_component: bool,
+    /// Crop to the region of interest before resizing.
+    #[arg(long)]
+    crop: bool,
+    /// Rescale each frame so its most common level becomes this before the band (8-bit frames
+    /// contrast-stretched per frame, like the thesis's GarNet videos).
+    #[arg(long)]
+    level_reference: Option<f32>,
+}
+
+impl SegArgs {
+    fn preprocess(&self, size: u32) -> Preprocess {
+        let mut p = Preprocess::new(size);
+        p.segmentation = Segmentation {
+            band: self.band,
+            roi: self.roi,
+            largest_component: self.largest_component,
+            level_reference: self.level_reference,
+        };
+        p.crop_to_roi = self.crop;
+        p
+    }
+}
+
+fn parse_band(s: &str) -> Result<DepthBand, String> {
+    let (a, b) = s.split_once(':').ok_or("expected NEAR:FAR, e.g. 500:1500")?;
+    let near: f32 = a.trim().parse().map_err(|_| format!("`{a}` is not a number"))?;
+    let far: f32 = b.trim().parse().map_err(|_| format!("`{b}` is not a number"))?;
+    if !(near.is_finite() && far.is_finite() && near <= far) {
+        return Err("need NEAR <= FAR".into());
+    }
+    Ok(DepthBand { near, far })
+}
+
+fn parse_roi(s: &str) -> Result<Roi, String> {
+    let v: Vec<u32> = s
+        .split(',')
+        .map(|t| t.trim().parse::<u32>().map_err(|_| format!("`{t}` is not a pixel count")))
+        .collect::<Result<_, _>>()?;
+    let [x, y, width, height] = v[..] else { return Err("expected X,Y,WIDTH,HEIGHT".into()) };
+    if width == 0 || height == 0 {
+        return Err("width and height must be positive".into());
+    }
+    Ok(Roi { x, y, width, height })
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Polarity {
+    /// White is garment (drape datasets).
+    White,
+    /// Black is garment (the thesis's mask.png files).
+    Black,
+}
+
+#[derive(Debug, Args)]
+struct PreprocessArgs {
+    /// Depth frames (PNG, 16-bit mm or 8-bit).
+    #[arg(required = true)]
+    frames: Vec<PathBuf>,
+    /// A garment mask for each frame, in order (otherwise band and ROI segment).
+    #[arg(long)]
+    mask: Vec<PathBuf>,
+    /// Which mask value marks the garment.
+    #[arg(long, value_enum, default_value_t = Polarity::White)]
+    mask_polarity: Polarity,
+    #[command(flatten)]
+    seg: SegArgs,
+    /// Side of the square network input.
+    #[arg(long, default_value_t = 256)]
+    size: u32,
+    /// Folder for one `<frame>.png` network input per frame ([0, 1] as 0..255).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// One picture with each raw frame beside its input (brightness stretched).
+    #[arg(long)]
+    montage: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum NetKind {
+    /// GarNet (shape or weight on the GSM, early stop over video frames).
+    Garnet,
+    /// KCNet (known configuration, 50 classes, with the shape prior).
+    Kcnet,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum TargetArg {
+    /// The five shapes.
+    Shape,
+    /// Light / medium / heavy.
+    Weight,
+}
+
+/// Network, data and schedule options shared by `train` and `eval`.
+#[derive(Debug, Clone, Args)]
+struct TrainOpts {
+    /// What a GarNet clusters.
+    #[arg(long, value_enum, default_value_t = TargetArg::Shape)]
+    target: TargetArg,
+    /// Epochs.
+    #[arg(long, default_value_t = 30)]
+    epochs: usize,
+    /// Batch size.
+    #[arg(long, default_value_t = 32)]
+    batch_size: usize,
+    /// Adam's initial learning rate.
+    #[arg(long, default_value_t = 1e-3)]
+    lr: f64,
+    /// StepLR: multiply the rate by --lr-gamma every this many epochs.
+    #[arg(long, default_value_t = 8)]
+    lr_step: usize,
+    /// StepLR factor.
+    #[arg(long, default_value_t = 0.1)]
+    lr_gamma: f64,
+    /// Triplet margin (GarNet).
+    #[arg(long, default_value_t = 1.0)]
+    margin: f64,
+    /// Random seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// ResNet18 first-stage width (64 in the thesis; smaller for quick runs).
+    #[arg(long, default_value_t = 64)]
+    width: i64,
+    /// Side of the square input, a multiple of 32.
+    #[arg(long, default_value_t = 256)]
+    input_size: u32,
+    /// Hidden width of the heads.
+    #[arg(long, default_value_t = 256)]
+    head: i64,
+    /// KCNet's shape embedding width.
+    #[arg(long, default_value_t = 76)]
+    shape_embedding: i64,
+    /// ImageNet-style ResNet18 weights for the backbone (torchvision state_dict: .pth, .safetensors).
+    #[arg(long)]
+    pretrained: Option<PathBuf>,
+    /// Normalise with the authors' constants (mean 0.00586554, std 0.03234654) instead of the training set's.
+    #[arg(long)]
+    thesis_normalisation: bool,
+    /// Keep batch-norm running statistics from training as they are (the authors' behaviour)
+    /// instead of re-estimating them with the final weights.
+    #[arg(long)]
+    no_bn_recalibration: bool,
+    /// CPU threads for libtorch.
+    #[arg(long, default_value_t = 2)]
+    threads: i32,
+    /// Train on CUDA when available.
+    #[arg(long)]
+    cuda: bool,
+    #[command(flatten)]
+    seg: SegArgs,
+    #[command(flatten)]
+    rule: RuleArgs,
+}
+
+#[derive(Debug, Args)]
+struct TrainArgs {
+    /// Which network.
+    #[arg(value_enum)]
+    network: NetKind,
+    /// Dataset folder (manifest.csv and images).
+    #[arg(long)]
+    data: PathBuf,
+    /// Model folder to write (card.ron and model.safetensors).
+    #[arg(long)]
+    out: PathBuf,
+    /// Leave this garment instance out of training.
+    #[arg(long)]
+    holdout: Option<u8>,
+    #[command(flatten)]
+    opts: TrainOpts,
+}
+
+#[derive(Debug, Args)]
+struct EvalArgs {
+    /// Which network.
+    #[arg(value_enum)]
+    network: NetKind,
+    /// Dataset folder.
+    #[arg(long)]
+    data: PathBuf,
+    /// Evaluate this trained model on the dataset instead of cross-validating.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Held-out instances: the folds (default every instance, 4 in the thesis); with --model, the
+    /// instances to test on (default all).
+    #[arg(long, value_delimiter = ',')]
+    folds: Vec<u8>,
+    /// Draw the GSM of each fold (test points, regions) as SVG: FILE.svg, or FILE-<fold>.svg per fold.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    #[command(flatten)]
+    opts: TrainOpts,
+}
+
+/// Runs `drape perception ...`.
+pub fn run(args: PerceptionArgs, format: Format) -> Exit {
+    let result = match args.command {
+        PerceptionCommand::GsmEval(a) => gsm_eval(a, format),
+        PerceptionCommand::Preprocess(a) => preprocess(a, format),
+        PerceptionCommand::Info { model } => info(&model, format),
+        PerceptionCommand::Train(a) => torch::train(a, format),
+        PerceptionCommand::Eval(a) => torch::eval(a, format),
+    };
+    match result {
+        Ok(exit) => exit,
+        Err(message) => {
+            eprintln!("error: {message}");
+            Exit::Usage
+        }
+    }
+}
+
+fn gsm_eval(a: GsmEvalArgs, format: Format) -> Result<Exit, String> {
+    let rule = a.rule.rule();
+    rule.validate().map_err(|e| e.to_string())?;
+    let set = EmbeddingSet::load(&a.file).map_err(|e| e.to_string())?;
+    if set.skipped.rows > 0 {
+        eprintln!("warning: {}: {}", a.file.display(), set.skipped.describe());
+    }
+    let eval = set.evaluate(rule).map_err(|e| e.to_string())?;
+    let s = eval.summary();
+    if let Some(path) = &a.plot {
+        let mut sets = vec![Vec::new(); 5];
+        let mut points = Vec::new();
+        for g in &set.garments {
+            for v in &g.videos {
+                sets[g.shape.index()].extend_from_slice(&v.points);
+                points.extend(v.points.iter().map(|p| (g.shape.index(), *p)));
+            }
+        }
+        let labels = Shape::ALL.iter().map(|s| s.name().to_string()).collect();
+        let regions = GsmRegions::fit(rule, labels, &sets).map_err(|e| e.to_string())?;
+        let title = format!(
+            "{}: GSM points and 95% regions (all garments)",
+            a.file.file_name().unwrap_or_default().to_string_lossy()
+        );
+        let svg = GsmPlot { title, points, regions: Some(&regions), labels: vec![], grid: 150 }.to_svg();
+        drape_core::write_atomic(path, svg.as_bytes()).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    match format {
+        Format::Json => println!("{}", serde_json::to_string(&s).map_err(|e| e.to_string())?),
+        _ => {
+            println!(
+                "{}: {} garments, {} videos, leave-one-garment-out",
+                a.file.display(),
+                set.garments.len(),
+                s.videos
+            );
+            println!("accuracy {:.1}%", s.accuracy);
+            for (shape, acc) in &s.per_shape {
+                println!("  {shape:<8} {acc:5.1}%");
+            }
+            match s.mean_frames_to_decision {
+                Some(m) => println!("mean frames to decision {m:.1} (decided videos)"),
+                None => println!("mean frames to decision: none decided"),
+            }
+            println!("unknown {} of {}", s.unknown, s.videos);
+            println!("confusion (rows true, columns predicted):");
+            print_confusion(&Shape::ALL.map(|s| s.name().to_string()), &eval.confusion().map(|r| r.to_vec()), true);
+            if let Some(p) = &a.plot {
+                println!("plot: {}", p.display());
+            }
+        }
+    }
+    Ok(Exit::Ok)
+}
+
+fn print_confusion(labels: &[String], m: &[Vec<usize>], unknown: bool) {
+    let w = labels.iter().map(|l| l.len()).max().unwrap_or(4).max(7);
+    let mut head = format!("  {:w$}", "");
+    for l in labels {
+        head += &format!(" {l:>w$}");
+    }
+    if unknown {
+        head += &format!(" {:>w$}", "unknown");
+    }
+    println!("{head}");
+    for (l, row) in labels.iter().zip(m) {
+        let mut line = format!("  {l:w$}");
+        for v in row {
+            line += &format!(" {v:>w$}");
+        }
+        println!("{line}");
+    }
+}
+
+fn preprocess(a: PreprocessArgs, format: Format) -> Result<Exit, String> {
+    if !a.mask.is_empty() && a.mask.len() != a.frames.len() {
+        return Err(format!(
+            "{} masks for {} frames: give one --mask per frame, or none",
+            a.mask.len(),
+            a.frames.len()
+        ));
+    }
+    if a.out.is_none() && a.montage.is_none() {
+        return Err("nothing to write: give --out DIR and/or --montage FILE.png".into());
+    }
+    let p = a.seg.preprocess(a.size);
+    p.validate().map_err(|e| e.to_string())?;
+    let polarity = match a.mask_polarity {
+        Polarity::White => MaskPolarity::GarmentWhite,
+        Polarity::Black => MaskPolarity::GarmentBlack,
+    };
+    if let Some(dir) = &a.out {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    }
+    let mut rows = Vec::new();
+    let mut written = Vec::new();
+    for (k, f) in a.frames.iter().enumerate() {
+        let frame = DepthFrame::load(f).map_err(|e| e.to_string())?;
+        let mask = match a.mask.get(k) {
+            Some(m) => Some(Mask::load(m, polarity).map_err(|e| e.to_string())?),
+            None => None,
+        };
+        let unit = p.to_unit(&frame, mask.as_ref()).map_err(|e| format!("{}: {e}", f.display()))?;
+        let kept = unit.iter().filter(|&&v| v > 0.0).count() as f64 / unit.len() as f64;
+        if let Some(dir) = &a.out {
+            let name = f.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| format!("frame{k}"));
+            let out = dir.join(format!("{name}.png"));
+            drape_perception::preprocess::save_unit_png(&out, a.size, a.size, &unit).map_err(|e| e.to_string())?;
+            written.push(serde_json::json!({"frame": f, "input": out, "garment_fraction": kept}));
+        } else {
+            written.push(serde_json::json!({"frame": f, "garment_fraction": kept}));
+        }
+        rows.push((frame, unit));
+    }
+    if let Some(m) = &a.montage {
+        let refs: Vec<(&DepthFrame, &[f32])> = rows.iter().map(|(f, u)| (f, u.as_slice())).collect();
+        drape_perception::preprocess::save_montage(m, &refs, a.size).map_err(|e| e.to_string())?;
+    }
+    match format {
+        Format::Json => println!("{}", serde_json::json!({"frames": written, "montage": a.montage})),
+        _ => {
+            for w in &written {
+                println!(
+                    "{}: garment covers {:.1}% of the input{}",
+                    w["frame"].as_str().unwrap_or(""),
+                    100.0 * w["garment_fraction"].as_f64().unwrap_or(0.0),
+                    w.get("input").and_then(|i| i.as_str()).map(|i| format!(" -> {i}")).unwrap_or_default()
+                );
+            }
+            if let Some(m) = &a.montage {
+                println!("montage: {}", m.display());
+            }
+        }
+    }
+    Ok(Exit::Ok)
+}
+
+fn info(dir: &Path, format: Format) -> Result<Exit, String> {
+    let card = ModelCard::load(dir).map_err(|e| e.to_string())?;
+    card.check_weights(dir).map_err(|e| e.to_string())?;
+    match format {
+        Format::Json => println!("{}", serde_json::to_string(&card).map_err(|e| e.to_string())?),
+        _ => {
+            let a = card.architecture;
+            println!(
+                "{}: {:?}, {:?} weights ({} bytes, sha256 {})",
+                dir.display(),
+                card.network,
+                card.weights.format,
+                card.weights.bytes,
+                card.weights.sha256
+            );
+            println!(
+                "  architecture: ResNet18 width {}, input {}x{}, head {}, {} features",
+                a.width,
+                a.input_size,
+                a.input_size,
+                a.head,
+                a.features()
+            );
+            println!(
+                "  normalisation: mean {} std {}",
+                card.preprocess.normalisation.mean, card.preprocess.normalisation.std
+            );
+            println!("  classes ({}): {}", card.classes.len(), card.classes.join(" "));
+            if let Some(g) = &card.gsm {
+                println!("  GSM regions: {} classes, rule {:?}", g.classes.len(), g.rule);
+            }
+            if let Some(t) = &card.training {
+                println!(
+                    "  trained on {} ({} records, instances {:?}, digest {}), {} epochs, final loss {:.4}",
+                    t.dataset,
+                    t.records,
+                    t.instances,
+                    t.data_digest,
+                    t.epochs,
+                    t.epoch_losses.last().copied().unwrap_or(f64::NAN)
+                );
+            }
+        }
+    }
+    Ok(Exit::Ok)
+}
+
+#[cfg(not(feature = "torch"))]
+mod torch {
+    use super::*;
+
+    const NO_TORCH: &str = "this drape was built without the `torch` feature, so it has no networks; \
+        rebuild with `cargo build --features torch` (scripts/setup.d/torch.sh installs libtorch)";
+
+    pub fn train(_: TrainArgs, _: Format) -> Result<Exit, String> {
+        Err(NO_TORCH.into())
+    }
+
+    pub fn eval(_: EvalArgs, _: Format) -> Result<Exit, String> {
+        Err(NO_TORCH.into())
+    }
+}
+
+#[cfg(feature = "torch")]
+mod torch {
+    use super::*;
+    use drape_perception::card::GarNetTarget;
+    use drape_perception::dataset::Manifest;
+    use drape_perception::eval::{self, Event, TrainOptions};
+    use drape_perception::model::{GarNetModel, KcNetModel};
+    use drape_perception::preprocess::Normalisation;
+    use drape_perception::tch::Device;
+    use drape_perception::train::TrainConfig;
+    use indicatif::{ProgressBar, ProgressStyle};
+
+    fn options(o: &TrainOpts) -> Result<TrainOptions, String> {
+        let mut p = o.seg.preprocess(o.input_size);
+        if o.thesis_normalisation {
+            p.normalisation = Normalisation::THESIS;
+        }
+        let opts = TrainOptions {
+            architecture: drape_perception::card::Architecture {
+                width: o.width,
+                input_size: o.input_size,
+                head: o.head,
+                shape_embedding: o.shape_embedding,
+            },
+            preprocess: p,
+            fixed_normalisation: o.thesis_normalisation,
+            train: TrainConfig {
+                epochs: o.epochs,
+                batch_size: o.batch_size,
+                learning_rate: o.lr,
+                lr_step: o.lr_step,
+                lr_gamma: o.lr_gamma,
+                margin: o.margin,
+                seed: o.seed,
+                recalibrate_batch_norm: !o.no_bn_recalibration,
+            },
+            rule: o.rule.rule(),
+            pretrained: o.pretrained.clone(),
+            device: if o.cuda { Device::cuda_if_available() } else { Device::Cpu },
+        };
+        opts.architecture.validate()?;
+        opts.train.validate().map_err(|e| e.to_string())?;
+        opts.rule.validate().map_err(|e| e.to_string())?;
+        p.validate().map_err(|e| e.to_string())?;
+        if o.threads < 1 {
+            return Err("--threads must be at least 1".into());
+        }
+        drape_perception::tch::set_num_threads(o.threads);
+        Ok(opts)
+    }
+
+    fn target(t: TargetArg) -> GarNetTarget {
+        match t {
+            TargetArg::Shape => GarNetTarget::Shape,
+            TargetArg::Weight => GarNetTarget::Weight,
+        }
+    }
+
+    /// Progress bars on stderr (hidden when it is not a terminal).
+    struct Bars {
+        load: Option<ProgressBar>,
+        train: Option<ProgressBar>,
+        prefix: String,
+    }
+
+    impl Bars {
+        fn new() -> Bars {
+            Bars { load: None, train: None, prefix: String::new() }
+        }
+
+        fn on(&mut self, e: Event) {
+            match e {
+                Event::Fold { held_out, index, folds } => {
+                    self.prefix = format!("fold {index}/{folds} (instance {held_out} held out) ");
+                    self.load = None;
+                    self.train = None;
+                }
+                Event::Load { done, total } => {
+                    let bar = self.load.get_or_insert_with(|| {
+                        let b = ProgressBar::new(total as u64);
+                        b.set_style(
+                            ProgressStyle::with_template("{prefix}loading {bar:30} {pos}/{len} images {eta}")
+                                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+                        );
+                        b.set_prefix(self.prefix.clone());
+                        b
+                    });
+                    bar.set_position(done as u64);
+                    if done == total {
+                        bar.finish_and_clear();
+                        self.load = None;
+                    }
+                }
+                Event::Train(p) => {
+                    let total = (p.epochs * p.steps) as u64;
+                    let bar = self.train.get_or_insert_with(|| {
+                        let b = ProgressBar::new(total);
+                        b.set_style(
+                            ProgressStyle::with_template("{prefix}training {bar:30} {pos}/{len} steps {msg} {eta}")
+                                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+                        );
+                        b.set_prefix(self.prefix.clone());
+                        b
+                    });
+                    bar.set_length(total);
+                    bar.set_position(((p.epoch - 1) * p.steps + p.step) as u64);
+                    bar.set_message(format!(
+                        "epoch {}/{} loss {:.4} lr {:.0e}",
+                        p.epoch, p.epochs, p.loss, p.learning_rate
+                    ));
+                    if p.epoch == p.epochs && p.step == p.steps {
+                        bar.finish_and_clear();
+                        self.train = None;
+                    }
+                }
+            }
+        }
+    }
+
+    fn load_manifest(dir: &Path) -> Result<Manifest, String> {
+        Manifest::load(dir).map_err(|e| e.to_string())
+    }
+
+    pub fn train(a: TrainArgs, format: Format) -> Result<Exit, String> {
+        let opts = options(&a.opts)?;
+        let manifest = load_manifest(&a.data)?;
+        let mut bars = Bars::new();
+        let keep = |recs: Vec<(usize, usize)>| -> Vec<(usize, usize)> {
+            recs.into_iter().filter(|r| Some(manifest.records[r.0].instance) != a.holdout).collect()
+        };
+        let card = match a.network {
+            NetKind::Garnet => {
+                let t = target(a.opts.target);
+                let recs = keep(eval::garnet_records(&manifest, t));
+                let mut m = eval::train_garnet_model(&a.data, &manifest, t, Some(&recs), &opts, &mut |e| bars.on(e))
+                    .map_err(|e| e.to_string())?;
+                m.save(&a.out).map_err(|e| e.to_string())?.clone()
+            }
+            NetKind::Kcnet => {
+                let recs = keep(eval::kcnet_records(&manifest));
+                let mut m = eval::train_kcnet_model(&a.data, &manifest, Some(&recs), &opts, &mut |e| bars.on(e))
+                    .map_err(|e| e.to_string())?;
+                m.save(&a.out).map_err(|e| e.to_string())?.clone()
+            }
+        };
+        let t = card.training.as_ref();
+        let losses = t.map(|t| t.epoch_losses.clone()).unwrap_or_default();
+        match format {
+            Format::Json => println!(
+                "{}",
+                serde_json::json!({
+                    "model": a.out,
+                    "network": format!("{:?}", card.network),
+                    "classes": card.classes,
+                    "records": t.map(|t| t.records),
+                    "epoch_losses": losses,
+                    "data_digest": t.map(|t| t.data_digest.clone()),
+                    "weights_sha256": card.weights.sha256,
+                })
+            ),
+            _ => {
+                println!(
+                    "trained {:?} on {} records of {} -> {}",
+                    card.network,
+                    t.map(|t| t.records).unwrap_or(0),
+                    a.data.display(),
+                    a.out.display()
+                );
+                println!(
+                    "loss: first epoch {:.4}, last epoch {:.4}",
+                    losses.first().copied().unwrap_or(f64::NAN),
+                    losses.last().copied().unwrap_or(f64::NAN)
+                );
+                println!(
+                    "weights {} ({} bytes, sha256 {})",
+                    card.weights.file, card.weights.bytes, card.weights.sha256
+                );
+            }
+        }
+        Ok(Exit::Ok)
+    }
+
+    fn plot_path(base: &Path, fold: Option<u8>, folds: usize) -> PathBuf {
+        match (fold, folds) {
+            (Some(f), n) if n > 1 => {
+                let stem = base.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "gsm".into());
+                let ext = base.extension().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "svg".into());
+                base.with_file_name(format!("{stem}-{f}.{ext}"))
+            }
+            _ => base.to_path_buf(),
+        }
+    }
+
+    pub fn eval(a: EvalArgs, format: Format) -> Result<Exit, String> {
+        let opts = options(&a.opts)?;
+        let manifest = load_manifest(&a.data)?;
+        let mut bars = Bars::new();
+        match a.network {
+            NetKind::Garnet => {
+                let t = target(a.opts.target);
+                let report = match &a.model {
+                    None => eval::cross_validate_garnet(&a.data, &manifest, t, &a.folds, &opts, &mut |e| bars.on(e))
+                        .map_err(|e| e.to_string())?,
+                    Some(dir) => {
+                        let m = GarNetModel::load(dir, opts.device).map_err(|e| e.to_string())?;
+                        let recs: Vec<_> = eval::garnet_records(&manifest, t)
+                            .into_iter()
+                            .filter(|r| a.folds.is_empty() || a.folds.contains(&manifest.records[r.0].instance))
+                            .collect();
+                        let (test_points, videos) =
+                            eval::evaluate_garnet(&m, &a.data, &manifest, &recs, &mut |e| bars.on(e))
+                                .map_err(|e| e.to_string())?;
+                        let regions = m.card().gsm.clone().ok_or("the model card has no GSM regions")?;
+                        eval::GarNetReport {
+                            target: t,
+                            folds: vec![eval::GarNetFold {
+                                held_out: None,
+                                regions,
+                                test_points,
+                                videos,
+                                epoch_losses: vec![],
+                            }],
+                        }
+                    }
+                };
+                let mut plots = Vec::new();
+                if let Some(base) = &a.plot {
+                    for f in &report.folds {
+                        let path = plot_path(base, f.held_out, report.folds.len());
+                        let title = match f.held_out {
+                            Some(h) => format!("GSM, instance {h} held out: test frames and training regions"),
+                            None => "GSM: test frames and the model's regions".to_string(),
+                        };
+                        let svg = GsmPlot {
+                            title,
+                            points: f.test_points.clone(),
+                            regions: Some(&f.regions),
+                            labels: vec![],
+                            grid: 120,
+                        }
+                        .to_svg();
+                        drape_core::write_atomic(&path, svg.as_bytes())
+                            .map_err(|e| format!("{}: {e}", path.display()))?;
+                        plots.push(path);
+                    }
+                }
+                let s = report.summary();
+                match format {
+                    Format::Json => println!("{}", serde_json::json!({"summary": s, "plots": plots})),
+                    _ => {
+                        println!("GarNet ({t:?}), {} videos over {} fold(s)", s.scores.items, report.folds.len());
+                        println!(
+                            "accuracy {:.1}% (per fold: {})",
+                            s.scores.accuracy,
+                            s.per_fold.iter().map(|v| format!("{v:.1}%")).collect::<Vec<_>>().join(", ")
+                        );
+                        for (c, acc) in s.scores.classes.iter().zip(&s.scores.per_class) {
+                            match acc {
+                                Some(v) => println!("  {c:<8} {v:5.1}%"),
+                                None => println!("  {c:<8}     -"),
+                            }
+                        }
+                        match s.mean_frames_to_decision {
+                            Some(m) => println!("mean frames to decision {m:.1}"),
+                            None => println!("mean frames to decision: none decided"),
+                        }
+                        println!("unknown {} of {}", s.unknown, s.scores.items);
+                        println!("confusion (rows true, columns predicted):");
+                        print_confusion(&s.scores.classes, &s.scores.confusion, true);
+                        for p in &plots {
+                            println!("plot: {}", p.display());
+                        }
+                    }
+                }
+            }
+            NetKind::Kcnet => {
+                let report = match &a.model {
+                    None => eval::cross_validate_kcnet(&a.data, &manifest, &a.folds, &opts, &mut |e| bars.on(e))
+                        .map_err(|e| e.to_string())?,
+                    Some(dir) => {
+                        let m = KcNetModel::load(dir, opts.device).map_err(|e| e.to_string())?;
+                        let recs: Vec<_> = eval::kcnet_records(&manifest)
+                            .into_iter()
+                            .filter(|r| a.folds.is_empty() || a.folds.contains(&manifest.records[r.0].instance))
+                            .collect();
+                        let out = eval::evaluate_kcnet(&m, &a.data, &manifest, &recs, &mut |e| bars.on(e))
+                            .map_err(|e| e.to_string())?;
+                        eval::KcNetReport { folds: vec![(None, out)] }
+                    }
+                };
+                let s = report.summary();
+                match format {
+                    Format::Json => println!("{}", serde_json::json!({"summary": s})),
+                    _ => {
+                        println!(
+                            "KCNet, {} images over {} fold(s), true shape as prior",
+                            s.restricted.items,
+                            report.folds.len()
+                        );
+                        println!(
+                            "accuracy {:.1}% restricted to the shape's 10 configurations, {:.1}% over all 50 (per fold: {})",
+                            s.restricted.accuracy,
+                            s.unrestricted.accuracy,
+                            s.per_fold.iter().map(|v| format!("{v:.1}%")).collect::<Vec<_>>().join(", ")
+                        );
+                        for (shape, acc) in &s.per_shape {
+                            let Some(acc) = acc else { continue };
+                            println!("  {:<8} {acc:5.1}%", shape.name());
+                            let k = shape.index() * 10;
+                            let labels: Vec<String> = (1..=10).map(|c| c.to_string()).collect();
+                            let block: Vec<Vec<usize>> =
+                                (0..10).map(|r| s.restricted.confusion[k + r][k..k + 10].to_vec()).collect();
+                            print_confusion(&labels, &block, false);
+                        }
+                    }
+                }
+            }
+        }
+        Ok(Exit::Ok)
+    }
+}
