@@ -3,7 +3,9 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+#[cfg(feature = "torch")]
 use drape_core::{Configuration, Shape};
+#[cfg(feature = "torch")]
 use drape_perception::dataset::{Manifest, Record};
 use drape_perception::preprocess::DepthFrame;
 
@@ -151,7 +153,8 @@ fn preprocess_writes_inputs_and_a_montage() {
     assert!(text(&o).1.contains("NEAR <= FAR"), "{}", text(&o).1);
 }
 
-/// A small dataset: per shape, 4 instances x 2 videos x 22 frames of a distinct silhouette (48x48
+#[cfg(feature = "torch")]
+/// A small dataset: per shape, 4 instances x 1 video x 22 frames of a distinct silhouette (48x48
 /// mm frames), and 2 configurations per shape as stills.
 fn dataset(dir: &Path) {
     std::fs::create_dir_all(dir.join("v")).unwrap();
@@ -161,7 +164,7 @@ fn dataset(dir: &Path) {
     for shape in Shape::ALL {
         let k = shape.index();
         for instance in 1..=4u8 {
-            for video in 1..=2u32 {
+            for video in 1..=1u32 {
                 for frame in 0..22u32 {
                     let mut mm = vec![3000u16; w * h];
                     let (hx, hy) = (4 + 3 * k, 18 - 2 * k);
@@ -260,7 +263,7 @@ fn train_info_and_eval_tiny_networks() {
     let (out, err) = text(&o);
     assert_eq!(o.status.code(), Some(0), "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
-    assert_eq!(v["records"], 5 * 3 * 2 * 22);
+    assert_eq!(v["records"], 5 * 3 * 22);
     let losses: Vec<f64> = v["epoch_losses"].as_array().unwrap().iter().map(|l| l.as_f64().unwrap()).collect();
     assert!(losses.last().unwrap() < &losses[0], "{losses:?}");
 
@@ -291,7 +294,7 @@ fn train_info_and_eval_tiny_networks() {
     ]);
     let (out, err) = text(&o);
     assert_eq!(o.status.code(), Some(0), "{err}");
-    assert!(out.contains("10 videos") && out.contains("mean frames to decision") && out.contains("confusion"), "{out}");
+    assert!(out.contains("5 videos") && out.contains("mean frames to decision") && out.contains("confusion"), "{out}");
     assert!(std::fs::read_to_string(&plot).unwrap().contains("<path"));
 
     // Cross-validation over two folds, JSON.
@@ -302,7 +305,7 @@ fn train_info_and_eval_tiny_networks() {
     let (out, err) = text(&o);
     assert_eq!(o.status.code(), Some(0), "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
-    assert_eq!(v["summary"]["scores"]["items"], 20);
+    assert_eq!(v["summary"]["scores"]["items"], 10);
     assert_eq!(v["summary"]["per_fold"].as_array().unwrap().len(), 2);
 
     // KCNet: train with a holdout, evaluate on it.

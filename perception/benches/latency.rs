@@ -1,6 +1,9 @@
-//! Inference latency per 256x256 depth frame on the CPU (2 threads): GarNet alone, KCNet alone,
-//! both, for several inference paths. Prints medians; run with
-//! `cargo bench -p drape-perception --features torch --bench latency`.
+//! Inference latency per 256x256 depth frame on the CPU (2 threads by default): GarNet alone,
+//! KCNet alone, both, for several inference paths, with the thesis's sizes (ResNet18 width 64,
+//! 32,768 features). Variants are timed round-robin, so that load from other processes hits them
+//! alike; prints the median and the minimum of each. Run with
+//! `cargo bench -p drape-perception --features torch --bench latency`
+//! (`DRAPE_BENCH_THREADS`, `DRAPE_BENCH_RUNS` override threads and runs).
 
 use std::time::Instant;
 
@@ -10,36 +13,17 @@ use drape_perception::nets::{FoldedBackbone, GarNet, KcNet, one_hot};
 use drape_perception::preprocess::{DepthBand, DepthFrame, Preprocess};
 use tch::{Device, Kind, Tensor, nn};
 
-fn median(mut v: Vec<f64>) -> f64 {
+fn stats(mut v: Vec<f64>) -> (f64, f64) {
     v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    (v[v.len() / 2], v[0])
 }
 
-fn time(runs: usize, mut f: impl FnMut()) -> f64 {
-    for _ in 0..3 {
-        f();
-    }
-    median(
-        (0..runs)
-            .map(|_| {
-                let t = Instant::now();
-                f();
-                t.elapsed().as_secs_f64() * 1e3
-            })
-            .collect(),
-    )
-}
-
-/// NCHW shape, NHWC memory: libtorch's "channels last" layout.
-fn channels_last(t: &Tensor) -> Tensor {
-    t.permute([0, 2, 3, 1]).contiguous().permute([0, 3, 1, 2])
-}
+type Job<'a> = Box<dyn FnMut() + 'a>;
 
 fn main() {
     let threads: i32 = std::env::var("DRAPE_BENCH_THREADS").ok().and_then(|v| v.parse().ok()).unwrap_or(2);
-    let runs: usize = std::env::var("DRAPE_BENCH_RUNS").ok().and_then(|v| v.parse().ok()).unwrap_or(21);
+    let runs: usize = std::env::var("DRAPE_BENCH_RUNS").ok().and_then(|v| v.parse().ok()).unwrap_or(31);
     tch::set_num_threads(threads);
-    tch::set_num_interop_threads(1);
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     println!("libtorch threads {threads}, {runs} runs per figure, load average at start: {}", load.trim());
     let arch = Architecture::THESIS;
@@ -56,76 +40,20 @@ fn main() {
     }
     let x = Tensor::rand([1, 1, 256, 256], (Kind::Float, Device::Cpu));
     let oh = one_hot(&[3], Device::Cpu);
-
-    // 1. Plain eval mode (batch norm as separate passes), gradients tracked.
-    let g = time(runs, || {
-        let _ = garnet.forward_t(&x, false);
-    });
-    let k = time(runs, || {
-        let _ = kcnet.forward_t(&x, &oh, false);
-    });
-    let b = time(runs, || {
-        let _ = garnet.forward_t(&x, false);
-        let _ = kcnet.forward_t(&x, &oh, false);
-    });
-    println!("{:<44} {:>8} {:>8} {:>8}", "inference path", "GarNet", "KCNet", "both");
-    println!("{:<44} {g:>6.1}ms {k:>6.1}ms {b:>6.1}ms", "eval mode, autograd on");
-
-    // 2. no_grad.
-    let (g, k, b) = tch::no_grad(|| {
-        (
-            time(runs, || {
-                let _ = garnet.forward_t(&x, false);
-            }),
-            time(runs, || {
-                let _ = kcnet.forward_t(&x, &oh, false);
-            }),
-            time(runs, || {
-                let _ = garnet.forward_t(&x, false);
-                let _ = kcnet.forward_t(&x, &oh, false);
-            }),
-        )
-    });
-    println!("{:<44} {g:>6.1}ms {k:>6.1}ms {b:>6.1}ms", "eval mode, no_grad");
-
-    // 3. no_grad + batch norm folded into the convolutions (what drape's models run).
     let gf = FoldedBackbone::new(&garnet.backbone);
     let kf = FoldedBackbone::new(&kcnet.backbone);
-    let (g, k, b) = tch::no_grad(|| {
+    let folded = [
+        ("no_grad, batch norm folded", gf.to_kind(Kind::Float), kf.to_kind(Kind::Float)),
+        ("no_grad, folded, channels-last", gf.channels_last(), kf.channels_last()),
+        ("no_grad, folded, bfloat16", gf.to_kind(Kind::BFloat16), kf.to_kind(Kind::BFloat16)),
         (
-            time(runs, || {
-                let _ = garnet.head(&gf.forward(&x));
-            }),
-            time(runs, || {
-                let _ = kcnet.head(&kf.forward(&x), &oh);
-            }),
-            time(runs, || {
-                let _ = garnet.head(&gf.forward(&x));
-                let _ = kcnet.head(&kf.forward(&x), &oh);
-            }),
-        )
-    });
-    println!("{:<44} {g:>6.1}ms {k:>6.1}ms {b:>6.1}ms", "no_grad, batch norm folded");
+            "no_grad, folded, bfloat16, channels-last",
+            gf.channels_last().to_kind(Kind::BFloat16),
+            kf.channels_last().to_kind(Kind::BFloat16),
+        ),
+    ];
 
-    // 4. As 3 with a channels-last input.
-    let xl = channels_last(&x);
-    let (g, k, b) = tch::no_grad(|| {
-        (
-            time(runs, || {
-                let _ = garnet.head(&gf.forward(&xl).contiguous());
-            }),
-            time(runs, || {
-                let _ = kcnet.head(&kf.forward(&xl).contiguous(), &oh);
-            }),
-            time(runs, || {
-                let _ = garnet.head(&gf.forward(&xl).contiguous());
-                let _ = kcnet.head(&kf.forward(&xl).contiguous(), &oh);
-            }),
-        )
-    });
-    println!("{:<44} {g:>6.1}ms {k:>6.1}ms {b:>6.1}ms", "no_grad, folded, channels-last input");
-
-    // 5. The public model API end to end: preprocessing of a 640x480 16-bit frame + GarNet + KCNet.
+    // The public model API end to end, on a 640x480 16-bit frame.
     let mut p = Preprocess::new(256);
     p.segmentation.band = Some(DepthBand { near: 500.0, far: 1500.0 });
     let mut mm = vec![2500u16; 640 * 480];
@@ -135,25 +63,139 @@ fn main() {
         }
     }
     let frame = DepthFrame::from_millimetres(640, 480, mm).unwrap();
-    let pre = time(runs, || {
-        let _ = p.apply(&frame, None).unwrap();
-    });
-    let gm = GarNetModel::from_trained(gvs, garnet, new_card(Network::GarNet { target: GarNetTarget::Shape }, arch, p));
-    let km = KcNetModel::from_trained(kvs, kcnet, new_card(Network::KcNet, arch, p));
     let input = p.apply(&frame, None).unwrap();
-    let g = time(runs, || {
-        let _ = gm.embed(&[&input]).unwrap();
-    });
-    let k = time(runs, || {
-        let _ = km.classify(&input, drape_core::Shape::Towel, true).unwrap();
-    });
-    let b = time(runs, || {
-        let input = p.apply(&frame, None).unwrap();
-        let _ = gm.embed(&[&input]).unwrap();
-        let _ = km.classify(&input, drape_core::Shape::Towel, true).unwrap();
-    });
-    println!("{:<44} {:>8.1}ms", "preprocess 640x480 16-bit -> 256x256", pre);
-    println!("{:<44} {g:>6.1}ms {k:>6.1}ms {b:>6.1}ms", "model API (both: incl. one preprocess)");
+
+    // Separate networks (same sizes) for the model API rows.
+    let gvs2 = nn::VarStore::new(Device::Cpu);
+    let gnet2 = GarNet::new(&gvs2.root(), &arch);
+    let gm = GarNetModel::from_trained(gvs2, gnet2, new_card(Network::GarNet { target: GarNetTarget::Shape }, arch, p));
+    let kvs2 = nn::VarStore::new(Device::Cpu);
+    let knet2 = KcNet::new(&kvs2.root(), &arch);
+    let km = KcNetModel::from_trained(kvs2, knet2, new_card(Network::KcNet, arch, p));
+    let gvs3 = nn::VarStore::new(Device::Cpu);
+    let gnet3 = GarNet::new(&gvs3.root(), &arch);
+    let mut gm16 =
+        GarNetModel::from_trained(gvs3, gnet3, new_card(Network::GarNet { target: GarNetTarget::Shape }, arch, p));
+    let kvs3 = nn::VarStore::new(Device::Cpu);
+    let knet3 = KcNet::new(&kvs3.root(), &arch);
+    let mut km16 = KcNetModel::from_trained(kvs3, knet3, new_card(Network::KcNet, arch, p));
+    gm16.set_inference(Kind::BFloat16, true);
+    km16.set_inference(Kind::BFloat16, true);
+
+    let mut rows: Vec<(String, [Job; 3])> = Vec::new();
+    rows.push((
+        "eval mode, autograd on".into(),
+        [
+            Box::new(|| drop(garnet.forward_t(&x, false))),
+            Box::new(|| drop(kcnet.forward_t(&x, &oh, false))),
+            Box::new(|| {
+                drop(garnet.forward_t(&x, false));
+                drop(kcnet.forward_t(&x, &oh, false));
+            }),
+        ],
+    ));
+    rows.push((
+        "eval mode, no_grad".into(),
+        [
+            Box::new(|| tch::no_grad(|| drop(garnet.forward_t(&x, false)))),
+            Box::new(|| tch::no_grad(|| drop(kcnet.forward_t(&x, &oh, false)))),
+            Box::new(|| {
+                tch::no_grad(|| {
+                    drop(garnet.forward_t(&x, false));
+                    drop(kcnet.forward_t(&x, &oh, false));
+                })
+            }),
+        ],
+    ));
+    for (name, g, k) in &folded {
+        let (garnet, kcnet, x, oh) = (&garnet, &kcnet, &x, &oh);
+        rows.push((
+            name.to_string(),
+            [
+                Box::new(move || tch::no_grad(|| drop(garnet.head(&g.forward(x))))),
+                Box::new(move || tch::no_grad(|| drop(kcnet.head(&k.forward(x), oh)))),
+                Box::new(move || {
+                    tch::no_grad(|| {
+                        drop(garnet.head(&g.forward(x)));
+                        drop(kcnet.head(&k.forward(x), oh));
+                    })
+                }),
+            ],
+        ));
+    }
+    {
+        let (gm, km, input, p, frame) = (&gm, &km, &input, &p, &frame);
+        rows.push((
+            "model API (both: + preprocessing 640x480)".into(),
+            [
+                Box::new(move || drop(gm.embed(&[input]).unwrap())),
+                Box::new(move || drop(km.classify(input, drape_core::Shape::Towel, true).unwrap())),
+                Box::new(move || {
+                    let input = p.apply(frame, None).unwrap();
+                    drop(gm.embed(&[&input]).unwrap());
+                    drop(km.classify(&input, drape_core::Shape::Towel, true).unwrap());
+                }),
+            ],
+        ));
+        let (gm16, km16) = (&gm16, &km16);
+        rows.push((
+            "model API, bfloat16 + channels-last".into(),
+            [
+                Box::new(move || drop(gm16.embed(&[input]).unwrap())),
+                Box::new(move || drop(km16.classify(input, drape_core::Shape::Towel, true).unwrap())),
+                Box::new(move || {
+                    let input = p.apply(frame, None).unwrap();
+                    drop(gm16.embed(&[&input]).unwrap());
+                    drop(km16.classify(&input, drape_core::Shape::Towel, true).unwrap());
+                }),
+            ],
+        ));
+        rows.push((
+            "preprocess 640x480 16-bit -> 256x256 alone".into(),
+            [Box::new(move || drop(p.apply(frame, None).unwrap())), Box::new(|| ()), Box::new(|| ())],
+        ));
+    }
+
+    // Warm up every job (oneDNN builds its kernels on first use), then time round-robin.
+    for (_, jobs) in rows.iter_mut() {
+        for j in jobs.iter_mut() {
+            for _ in 0..3 {
+                j();
+            }
+        }
+    }
+    let mut times = vec![[Vec::new(), Vec::new(), Vec::new()]; rows.len()];
+    for _ in 0..runs {
+        for (r, (_, jobs)) in rows.iter_mut().enumerate() {
+            for (c, j) in jobs.iter_mut().enumerate() {
+                let t = Instant::now();
+                j();
+                times[r][c].push(t.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+    }
+    println!("{:<44} {:>17} {:>17} {:>17}", "median (min) per frame", "GarNet", "KCNet", "both");
+    for ((name, _), t) in rows.iter().zip(times) {
+        let cell = |v: Vec<f64>| {
+            let (m, lo) = stats(v);
+            format!("{m:7.1} ({lo:5.1}) ms")
+        };
+        let [a, b, c] = t;
+        println!("{name:<44} {:>17} {:>17} {:>17}", cell(a), cell(b), cell(c));
+    }
+    // Precision cost of bfloat16: GSM point and KCNet log-probabilities against float32.
+    let (g32, k32) =
+        tch::no_grad(|| (garnet.head(&folded[0].1.forward(&x)), kcnet.head(&folded[0].2.forward(&x), &oh)));
+    let (g16, k16) =
+        tch::no_grad(|| (garnet.head(&folded[3].1.forward(&x)), kcnet.head(&folded[3].2.forward(&x), &oh)));
+    let rel =
+        |a: &Tensor, b: &Tensor| (a - b).abs().max().double_value(&[]) / b.abs().max().double_value(&[]).max(1e-12);
+    println!(
+        "bfloat16 vs float32 (random weights): GSM point off by {:.2}% of its size, KCNet log-probs by {:.2}%, same argmax: {}",
+        100.0 * rel(&g16, &g32),
+        100.0 * rel(&k16, &k32),
+        k16.argmax(-1, false).int64_value(&[0]) == k32.argmax(-1, false).int64_value(&[0])
+    );
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     println!("load average at end: {}", load.trim());
 }

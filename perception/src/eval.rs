@@ -308,6 +308,9 @@ pub fn train_kcnet_model(
     Ok(KcNetModel::from_trained(vs, net, card))
 }
 
+/// GSM points of test frames, each with its true class index.
+pub type TestPoints = Vec<(usize, [f64; 2])>;
+
 /// One test video's outcome.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VideoOutcome {
@@ -331,7 +334,7 @@ pub struct GarNetFold {
     /// The regions fitted on the training instances.
     pub regions: GsmRegions,
     /// GSM points of the test frames with their true class.
-    pub test_points: Vec<(usize, [f64; 2])>,
+    pub test_points: TestPoints,
     /// Outcome per test video.
     pub videos: Vec<VideoOutcome>,
     /// Training losses per epoch.
@@ -445,7 +448,7 @@ pub fn evaluate_garnet(
     manifest: &Manifest,
     recs: &[(usize, usize)],
     events: &mut dyn FnMut(Event),
-) -> Result<(Vec<(usize, [f64; 2])>, Vec<VideoOutcome>), EvalError> {
+) -> Result<(TestPoints, Vec<VideoOutcome>), EvalError> {
     let label: std::collections::HashMap<usize, usize> = recs.iter().copied().collect();
     let idx: Vec<usize> = recs.iter().map(|r| r.0).collect();
     let unit = load_unit_images(dir, manifest, &idx, &model.card().preprocess, &mut |done, total| {

@@ -15,15 +15,15 @@
 //! use drape_perception::gsm::{ContinuousPerception, Decision, DecisionRule, GsmRegions};
 //! use std::sync::Arc;
 //!
-//! // Two clusters of training points on the map.
-//! let ring = |cx: f64| (0..40).map(move |i| {
-//!     let a = i as f64 * 0.7;
-//!     [cx + 0.3 * a.cos() * (1.0 + (i % 3) as f64 * 0.2), 0.3 * a.sin()]
+//! // Two clusters of training points on the map (filled discs of radius 0.3).
+//! let disc = |cx: f64| (0..60).map(move |i| {
+//!     let (a, r) = (i as f64 * 2.4, 0.3 * (i as f64 / 60.0).sqrt());
+//!     [cx + r * a.cos(), r * a.sin()]
 //! });
 //! let regions = GsmRegions::fit(
 //!     DecisionRule::default(),
 //!     vec!["a".into(), "b".into()],
-//!     &[ring(0.0).collect(), ring(5.0).collect()],
+//!     &[disc(0.0).collect(), disc(5.0).collect()],
 //! ).unwrap();
 //! let mut cp = ContinuousPerception::new(Arc::new(regions));
 //! let mut d = Decision::Pending { frames: 0 };

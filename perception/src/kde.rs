@@ -118,7 +118,7 @@ impl Kde2 {
         let (a, b, c) = (data_covariance[0][0] * f2, data_covariance[0][1] * f2, data_covariance[1][1] * f2);
         let det = a * c - b * b;
         // Relative test: a covariance whose determinant vanishes against its scale is singular.
-        if !(det > 1e-12 * (a * c).max(f64::MIN_POSITIVE)) {
+        if det.is_nan() || det <= 1e-12 * (a * c).max(f64::MIN_POSITIVE) {
             return Err(KdeError::Singular(n));
         }
         let inv = [[c / det, -b / det], [-b / det, a / det]];

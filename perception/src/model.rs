@@ -66,6 +66,12 @@ impl<N> std::fmt::Debug for Imp<N> {
     }
 }
 
+fn refold(b: &crate::nets::Backbone, kind: Kind, channels_last: bool) -> FoldedBackbone {
+    let f = FoldedBackbone::new(b);
+    let f = if channels_last { f.channels_last() } else { f };
+    if kind == Kind::Float { f } else { f.to_kind(kind) }
+}
+
 /// Writes a VarStore's weights as safetensors into `dir` atomically (through a temporary file,
 /// because libtorch writes to paths) and returns their [`WeightsFile`] entry.
 pub fn save_varstore(vs: &nn::VarStore, dir: &Path) -> Result<WeightsFile, ModelError> {
@@ -252,6 +258,15 @@ impl GarNetModel {
         self.device
     }
 
+    /// Chooses how native weights run: `Kind::Float` (default, exact) or `Kind::BFloat16`
+    /// (faster on CPUs with AMX / AVX-512-BF16, about 1% off on a GSM point), and whether
+    /// activations use the channels-last layout. TorchScript modules keep their own settings.
+    pub fn set_inference(&mut self, kind: Kind, channels_last: bool) {
+        if let Imp::Native { net, folded, .. } = &mut self.imp {
+            *folded = refold(&net.backbone, kind, channels_last);
+        }
+    }
+
     /// Replaces the GSM regions (after fitting them to this model's training points).
     pub fn set_regions(&mut self, regions: GsmRegions) {
         self.card.gsm = Some(regions.clone());
@@ -423,6 +438,13 @@ impl KcNetModel {
     /// The card.
     pub fn card(&self) -> &ModelCard {
         &self.card
+    }
+
+    /// Chooses how native weights run (see [`GarNetModel::set_inference`]).
+    pub fn set_inference(&mut self, kind: Kind, channels_last: bool) {
+        if let Imp::Native { net, folded, .. } = &mut self.imp {
+            *folded = refold(&net.backbone, kind, channels_last);
+        }
     }
 
     /// `[N, 1, S, S]` inputs and shape indices -> `[N, 50]` log-probabilities.

@@ -305,11 +305,25 @@ struct FoldedBlock {
 }
 
 /// A backbone with every batch norm folded into its convolution, for inference: the same outputs
-/// as [`Backbone::forward_t`] in eval mode, fewer passes over memory.
+/// as [`Backbone::forward_t`] in eval mode, fewer passes over memory. Optionally in another
+/// precision ([`to_kind`](Self::to_kind)) or memory layout ([`channels_last`](Self::channels_last)).
 #[derive(Debug)]
 pub struct FoldedBackbone {
     conv1: FoldedConv,
     blocks: Vec<FoldedBlock>,
+    kind: Kind,
+    channels_last: bool,
+}
+
+/// NCHW shape with NHWC memory ("channels last").
+fn to_channels_last(t: &Tensor) -> Tensor {
+    t.permute([0, 2, 3, 1]).contiguous().permute([0, 3, 1, 2])
+}
+
+impl FoldedConv {
+    fn map(&self, f: &dyn Fn(&Tensor) -> Tensor, g: &dyn Fn(&Tensor) -> Tensor) -> FoldedConv {
+        FoldedConv { weight: f(&self.weight), bias: g(&self.bias), stride: self.stride, padding: self.padding }
+    }
 }
 
 impl FoldedBackbone {
@@ -326,12 +340,61 @@ impl FoldedBackbone {
                 });
             }
         }
-        FoldedBackbone { conv1: FoldedConv::new(&b.conv1, &b.bn1, 2, 3), blocks }
+        FoldedBackbone {
+            conv1: FoldedConv::new(&b.conv1, &b.bn1, 2, 3),
+            blocks,
+            kind: Kind::Float,
+            channels_last: false,
+        }
     }
 
-    /// `[N, 1, S, S]` -> features, in eval mode.
+    fn map(
+        &self,
+        f: &dyn Fn(&Tensor) -> Tensor,
+        g: &dyn Fn(&Tensor) -> Tensor,
+        kind: Kind,
+        channels_last: bool,
+    ) -> FoldedBackbone {
+        FoldedBackbone {
+            conv1: self.conv1.map(f, g),
+            blocks: self
+                .blocks
+                .iter()
+                .map(|b| FoldedBlock { a: b.a.map(f, g), b: b.b.map(f, g), down: b.down.as_ref().map(|d| d.map(f, g)) })
+                .collect(),
+            kind,
+            channels_last,
+        }
+    }
+
+    /// The same backbone computing in `kind` (e.g. `Kind::BFloat16`, which oneDNN runs on AMX or
+    /// AVX-512-BF16 units; about 3 significant digits). Inputs are cast to it, features come back
+    /// as `Float`.
+    pub fn to_kind(&self, kind: Kind) -> FoldedBackbone {
+        let cl = self.channels_last;
+        self.map(
+            &|w| if cl { to_channels_last(&w.to_kind(kind)) } else { w.to_kind(kind) },
+            &|b| b.to_kind(kind),
+            kind,
+            cl,
+        )
+    }
+
+    /// The same backbone with weights and activations in channels-last memory layout.
+    pub fn channels_last(&self) -> FoldedBackbone {
+        self.map(&to_channels_last, &|b| b.shallow_clone(), self.kind, true)
+    }
+
+    /// The precision it computes in.
+    pub fn kind(&self) -> Kind {
+        self.kind
+    }
+
+    /// `[N, 1, S, S]` -> `Float` features, in eval mode.
     pub fn forward(&self, x: &Tensor) -> Tensor {
-        let mut y = self.conv1.forward(x).relu_().max_pool2d([3, 3], [2, 2], [1, 1], [1, 1], false);
+        let x = if x.kind() == self.kind { x.shallow_clone() } else { x.to_kind(self.kind) };
+        let x = if self.channels_last { to_channels_last(&x) } else { x };
+        let mut y = self.conv1.forward(&x).relu_().max_pool2d([3, 3], [2, 2], [1, 1], [1, 1], false);
         for blk in &self.blocks {
             let z = blk.b.forward(&blk.a.forward(&y).relu_());
             let skip = match &blk.down {
@@ -340,7 +403,9 @@ impl FoldedBackbone {
             };
             y = (z + skip).relu_();
         }
-        y.flatten(1, -1)
+        // flatten needs NCHW order: contiguous() restores it from channels-last.
+        let y = y.contiguous().flatten(1, -1);
+        if self.kind == Kind::Float { y } else { y.to_kind(Kind::Float) }
     }
 }
 
@@ -421,6 +486,13 @@ mod tests {
         let err = (&want - &got).abs().max().double_value(&[]);
         let scale = want.abs().max().double_value(&[]);
         assert!(err <= 1e-4 * scale.max(1.0), "folded differs by {err} (scale {scale})");
+        let folded = FoldedBackbone::new(&g.backbone);
+        let cl = tch::no_grad(|| folded.channels_last().forward(&x));
+        assert!((&cl - &got).abs().max().double_value(&[]) <= 1e-4 * scale.max(1.0), "channels-last differs");
+        let bf = tch::no_grad(|| folded.to_kind(Kind::BFloat16).forward(&x));
+        assert_eq!(bf.kind(), Kind::Float);
+        let rel = (&bf - &want).abs().max().double_value(&[]) / scale.max(1e-6);
+        assert!(rel < 0.05, "bf16 differs by {rel} of the scale");
     }
 
     #[test]

@@ -472,7 +472,7 @@ mod tests {
         assert!(last < 0.5 * first, "triplet loss should fall: {:?}", report.epoch_losses);
         // Clusters separate: every point is nearer its own class mean than any other.
         let pts = embed(&net, &set, Device::Cpu, 64);
-        let mut means = vec![[0.0f64; 2]; 3];
+        let mut means = [[0.0f64; 2]; 3];
         for (p, &l) in pts.iter().zip(&labels) {
             means[l][0] += p[0] / 24.0;
             means[l][1] += p[1] / 24.0;

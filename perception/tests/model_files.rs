@@ -63,8 +63,14 @@ fn garnet_round_trip() {
     assert!(max_diff(&want, &plain) < 1e-4, "{}", max_diff(&want, &plain));
     let card = m.save(dir.path()).unwrap().clone();
     assert!(card.weights.sha256.len() == 64 && card.weights.bytes > 0);
-    let back = GarNetModel::load(dir.path(), Device::Cpu).unwrap();
+    let mut back = GarNetModel::load(dir.path(), Device::Cpu).unwrap();
     assert_eq!(back.card(), &card);
+    assert_eq!(max_diff(&want, &back.forward(&input()).unwrap()), 0.0);
+    // bfloat16 + channels-last inference stays close; float32 again is exact.
+    back.set_inference(Kind::BFloat16, true);
+    let scale = want.abs().max().double_value(&[]);
+    assert!(max_diff(&want, &back.forward(&input()).unwrap()) < 0.05 * scale.max(1e-6));
+    back.set_inference(Kind::Float, false);
     assert_eq!(max_diff(&want, &back.forward(&input()).unwrap()), 0.0);
     // Continuous perception comes with the card's regions.
     let mut seen = back.perception().unwrap();

@@ -234,7 +234,7 @@ struct TrainOpts {
     /// CPU threads for libtorch.
     #[arg(long, default_value_t = 2)]
     threads: i32,
-    /// Train on CUDA when available.
+    /// Run on the first CUDA device (an error when libtorch sees none).
     #[arg(long)]
     cuda: bool,
     #[command(flatten)]
@@ -539,8 +539,11 @@ mod torch {
             },
             rule: o.rule.rule(),
             pretrained: o.pretrained.clone(),
-            device: if o.cuda { Device::cuda_if_available() } else { Device::Cpu },
+            device: if o.cuda { Device::Cuda(0) } else { Device::Cpu },
         };
+        if o.cuda && !drape_perception::tch::Cuda::is_available() {
+            return Err("--cuda: libtorch sees no CUDA device in this process; train on the CPU (drop --cuda)".into());
+        }
         opts.architecture.validate()?;
         opts.train.validate().map_err(|e| e.to_string())?;
         opts.rule.validate().map_err(|e| e.to_string())?;
