@@ -9,6 +9,7 @@ mod sim;
 mod check;
 mod explain;
 mod fmt;
+mod perception;
 
 /// How results and diagnostics are printed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -62,6 +63,8 @@ enum Command {
     Fmt(fmt::FmtArgs),
     /// Explain a diagnostic code: what, why, an example, the fix.
     Explain(explain::ExplainArgs),
+    /// GarNet and KCNet: GSM decision rule, preprocessing, training, evaluation.
+    Perception(perception::PerceptionArgs),
 }
 
 /// Parses the command line and runs the subcommand.
@@ -79,6 +82,7 @@ pub fn main() -> ExitCode {
         Command::Check(args) => check::run(args, cli.format),
         Command::Fmt(args) => fmt::run(args, cli.format),
         Command::Explain(args) => explain::run(args, cli.format),
+        Command::Perception(args) => perception::run(args, cli.format),
     };
     exit.into()
 }
