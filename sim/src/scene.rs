@@ -164,10 +164,12 @@ pub fn drop_crumpled(
             [p.x, p.z, h]
         })
         .collect();
-    let squeeze = rng.random_range(0.7..0.95);
-    let lambda = rng.random_range(0.1..0.2);
+    // Two crossing accordion folds, so the garment lands crumpled like a dropped one (the thesis's
+    // runs start at 27.8% coverage), not merely wrinkled.
     let dir: f64 = rng.random_range(0.0..std::f64::consts::TAU);
-    accordion(&mut pts, [dir.cos(), dir.sin()], lambda, squeeze);
+    accordion(&mut pts, [dir.cos(), dir.sin()], rng.random_range(0.1..0.2), rng.random_range(0.55..0.85));
+    let cross = dir + std::f64::consts::FRAC_PI_2 + rng.random_range(-0.5..0.5);
+    accordion(&mut pts, [cross.cos(), cross.sin()], rng.random_range(0.12..0.25), rng.random_range(0.6..0.9));
     // Hang the sheet from a random vertex: in-plane "down" points from it to the centroid.
     let n = pts.len();
     let top = pts[rng.random_range(0..n)];
