@@ -26,6 +26,8 @@ pub struct Options {
     pub workcell: Option<Workcell>,
     /// Show file names relative to this folder (when they are under it).
     pub display_root: Option<PathBuf>,
+    /// The back end's settings (kinematic checks, timing); used by [`crate::compile`].
+    pub backend: crate::BackendOptions,
 }
 
 /// A path that could not be read at all (exit status 2 in the CLI, not a diagnostic).
@@ -48,6 +50,9 @@ pub struct Report {
     pub strategies: Vec<CheckedStrategy>,
     /// Paths that could not be read (missing paths given on the command line, unreadable files).
     pub io_problems: Vec<IoProblem>,
+    /// For each file of `sources` (by [`FileId`] index): the file and every module it imports,
+    /// directly or not, in import order (the inputs a plan's source hash covers).
+    pub imports: Vec<Vec<FileId>>,
 }
 
 impl Report {
@@ -122,9 +127,10 @@ pub fn check_with(loader: &dyn Loader, paths: &[PathBuf], options: &Options) -> 
             strategies.push(strategy);
         }
     }
+    let imports = (0..db.files.len()).map(|f| db.closure(FileId(f as u32))).collect();
     let Db { sources, mut diagnostics, io_problems, .. } = db;
     sort_diagnostics(&mut diagnostics, &sources);
-    Report { sources, diagnostics, strategies, io_problems }
+    Report { sources, diagnostics, strategies, io_problems, imports }
 }
 
 // ------------------------------------------------------------------------------------------ the db

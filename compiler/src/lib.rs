@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
 
+mod backend;
 mod check;
 mod eval;
 pub mod geometry;
@@ -8,8 +9,13 @@ pub mod ir;
 mod loader;
 mod lower;
 pub mod plan;
+pub mod target;
 pub mod units;
 
+pub use backend::{
+    BackendOptions, Compiled, Lowered, Stats, check_plan_fresh, compile, compile_report, lower_strategy, source_hash,
+};
 pub use check::{IoProblem, Options, Report, check, check_with};
 pub use loader::{FsLoader, Loader, MemoryLoader, PathKind};
 pub use lower::RELEASE_HEIGHT;
+pub use target::{Target, TargetError};

@@ -86,6 +86,10 @@ pub struct Timing {
     pub acceleration: f64,
     /// Default Cartesian speed for straight-line segments, m/s.
     pub cartesian_speed: f64,
+    /// Seconds budgeted for each gripper command in step durations (added after schema 1's
+    /// first release; plans without it read as 0).
+    #[serde(default)]
+    pub gripper_time: f64,
 }
 
 /// A value per arm.
@@ -576,7 +580,7 @@ mod tests {
                 source: "strategies/towel/3.drape".into(),
                 hashes: Hashes { source: "aa".repeat(32), robot: "bb".repeat(32), workcell: "cc".repeat(32) },
                 tool_offset: 0.1577,
-                timing: Timing { velocity_scale: 0.5, acceleration: 1.0, cartesian_speed: 0.1 },
+                timing: Timing { velocity_scale: 0.5, acceleration: 1.0, cartesian_speed: 0.1, gripper_time: 1.0 },
                 duration: 2.0,
             },
             start: StartState {

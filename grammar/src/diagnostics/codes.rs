@@ -465,6 +465,91 @@ codes! {
         example: "strategy towel/3 { ... stretch to 60 cm along y ... }   // no garment towel {..}",
         fix: "Add `garment towel { max_stretch 95 cm }` to the shared module.",
     },
+    // ------------------------------------------------------------------ E04xx kinematics, geometry
+    /// No joint configuration of the arm reaches a pose.
+    UnreachablePose = ("E0401", "unreachable-pose", Error) {
+        summary: "an arm cannot reach a pose of the strategy",
+        what: "Inverse kinematics found no joint configuration within Baxter's joint limits that puts \
+               the gripper at this pose (position within 0.1 mm, orientation within 0.1 degree). The \
+               message says how far the best configuration found stays off, in mm and degrees, and \
+               which joints sit at a limit there.",
+        why: "The robot cannot execute the step; on the real Baxter MoveIt would fail mid-strategy, with \
+              the garment held.",
+        example: "grasp left at (1.3 m, 0, 0) pointing down   // 1.3 m in front of the robot",
+        fix: "Move the target closer to the shoulder of that arm, or relax the orientation (`pointing D` \
+              without `yaw` leaves the rotation about the approach axis free).",
+    },
+    /// A straight segment needs an elbow or wrist flip.
+    ConfigurationFlip = ("E0402", "configuration-flip", Error) {
+        summary: "a straight-line motion needs an elbow or wrist flip",
+        what: "Along a straight Cartesian segment (approach, retreat, stretch, slide) the joint path \
+               must be continuous; here the nearest solution to the previous waypoint jumps by the given \
+               angle: the arm would have to swing through another configuration mid-line.",
+        why: "A flip in the middle of a straight motion drags the garment along an arbitrary arc.",
+        example: "stretch to 90 cm along y   // the left wrist passes its limit half way",
+        fix: "Shorten the segment, change the orientation so the wrist stays mid-range, or add a `move` \
+              that brings the arm into a better configuration first.",
+    },
+    /// Links collide.
+    Collision = ("E0403", "collision", Error) {
+        summary: "the robot collides with itself, the other arm or the table",
+        what: "At a waypoint of the step (or between two, along the joint-space motion), two colliders \
+               of the model overlap: the message names the links, the waypoint and the depth.",
+        why: "A collision damages the robot or the table, or knocks the garment out of a gripper.",
+        example: "grasp left at table + (0, 0, -2 cm) pointing down   // into the table top",
+        fix: "Move the target away from the obstacle, approach from another side, or insert a `move` \
+              around it.",
+    },
+    /// The grippers come too close.
+    GrippersTooClose = ("E0404", "grippers-too-close", Error) {
+        summary: "the two grippers come closer than the clearance",
+        what: "At some waypoint the two gripper frames are nearer each other than the clearance \
+               (8 cm by default), even where their links do not touch yet.",
+        why: "Fingers and the garment between them need room; closer, the fingers catch each other or \
+              the wrong layer.",
+        example: "grasp right at left + (0, -3 cm, 0) pointing left",
+        fix: "Keep the grippers further apart (grasp a point further along the garment).",
+    },
+    /// A slide path that is not above the table.
+    SlideBelowTable = ("E0405", "slide-below-table", Error) {
+        summary: "a slide path dips under the table top",
+        what: "While sliding, a gripper over the table must stay at least 1 cm above its top, and the \
+               slide must end over the table; the message gives the lowest height and where.",
+        why: "The garment is dragged across the edge and laid down: a gripper at or under the top \
+              drives the fingers into the table.",
+        example: "slide onto table.near_edge + (6 cm, 0, -1 cm)",
+        fix: "End the slide 1-2 cm above the top: `onto table.near_edge + (6 cm, 0, 2 cm)`.",
+    },
+    /// Part of a fine-tune envelope cannot be reached.
+    EnvelopeUnreachable = ("E0406", "envelope-unreachable", Error) {
+        summary: "part of a fine-tune envelope is unreachable or collides",
+        what: "The runtime may move a fine-tuned grasp anywhere within its max correction. The compiler \
+               checks a grid of corrections over that envelope (the pre-grasp, the approach, the grasp \
+               and the retreat shifted by each); the message gives the fraction of the grid that fails \
+               and its worst point.",
+        why: "A correction inside the envelope would otherwise stop the robot mid-grasp at run time.",
+        example: "grasp left at (85 cm, 30 cm, -15 cm) pointing down fine_tune nearest max 30 cm",
+        fix: "Lower the `max` correction, or move the designed point so the whole envelope is reachable.",
+    },
+    /// A joint close to its limit.
+    NearJointLimit = ("W0401", "near-joint-limit", Warning) {
+        summary: "a joint comes within the margin of its limit",
+        what: "A waypoint of the step puts a joint within 3 degrees of its limit (value and limit given).",
+        why: "Near a limit, a fine-tune correction or a small calibration error makes the pose \
+              unreachable, and the arm cannot comply with the garment's pull.",
+        example: "grasp right at (30 cm, -80 cm, 0) pointing left",
+        fix: "Move the target towards the middle of the arm's workspace, or change its orientation.",
+    },
+    /// A pose near a singularity.
+    NearSingularity = ("W0402", "near-singularity", Warning) {
+        summary: "the arm passes close to a singularity",
+        what: "At a waypoint the arm's manipulability (sqrt(det(J J^T))) is below 0.02 (about 0.1 in \
+               the middle of Baxter's workspace): the arm is almost stretched out or a wrist is aligned.",
+        why: "Near a singularity small Cartesian motions need large joint speeds, and the timing \
+              stretches or the tracking error grows.",
+        example: "move left to (1.1 m, 30 cm, 30 cm)",
+        fix: "Keep targets a little closer to the shoulder.",
+    },
 }
 
 #[cfg(test)]

@@ -1,0 +1,1074 @@
+//! The back end: lowering checked strategies to reachability-checked, time-parameterised plans.
+//!
+//! For every step of a [`CheckedStrategy`](crate::ir::CheckedStrategy):
+//!
+//! - **Targets** become IK problems for Baxter's arms ([`Target`]): a fixed orientation is matched
+//!   in full, `pointing D` only along the tool z axis (yaw free), no orientation at all is taken
+//!   as `pointing down`. Goals of free-space motions (`move`, the pre-grasp) are solved from the
+//!   arm's current joints, closest to them, and re-solved away from collisions when needed.
+//! - **Straight lines** (approach, retreat, stretch, slide) are sampled adaptively: a segment is
+//!   split until the joint-space interpolation between its ends stays within 1 mm of the line
+//!   and no sample is more than 5 cm from the next; every sample is solved from the previous one,
+//!   so joint paths are continuous; a jump that cannot be avoided is `E0402`.
+//! - **Checks** at every waypoint: collisions (arm-arm, arm-body, arm-table: `E0403`), gripper
+//!   clearance (`E0404`), joints within 3 degrees of a limit (`W0401`), manipulability (`W0402`);
+//!   between waypoints the joint-space interpolation is sampled every 0.05 rad for collisions;
+//!   slide paths stay above the table top (`E0405`); fine-tune envelopes are verified on a grid
+//!   ([`crate::plan::VerifiedEnvelope`], `E0406`). Unreachable targets are `E0401`.
+//! - **Timing** ([`BackendOptions`]): joint velocities at `velocity_scale` of Baxter's URDF limits,
+//!   joint accelerations at most `acceleration`, straight lines at the strategy's speed (or
+//!   `cartesian_speed`), and `gripper_time` per gripper command.
+//!
+//! Strategies are lowered in parallel (rayon); one strategy's diagnostics never depend on another.
+
+mod envelope;
+mod timing;
+
+use std::collections::HashSet;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use drape_core::{Arm, Pose};
+use drape_grammar::diagnostics::{Code, Diagnostic};
+use drape_robot::nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use drape_robot::{IkFailure, IkOptions, IkSolution, IkTarget, Joints};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::{add_scaled, norm, pointing, sub};
+use crate::ir::{self, CheckedStrategy, SourceRef, Vec3};
+use crate::plan::{self, PerArm, Plan, Trajectory, Waypoint};
+use crate::target::Target;
+use crate::{Options, Report, check};
+
+/// Settings of the back end; the defaults are what `drape compile` and `drape check` use.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BackendOptions {
+    /// Run the kinematic checks at all (`drape check --no-kinematics` turns them off).
+    pub kinematics: bool,
+    /// Fraction of each joint's URDF velocity limit used.
+    pub velocity_scale: f64,
+    /// Joint acceleration limit, rad/s^2 (Baxter's URDF gives none; 1.0 is a gentle,
+    /// garment-safe value, about a third of what Baxter's own joint trajectory action allows).
+    pub acceleration: f64,
+    /// Speed of straight-line segments without an `at SPEED` clause, m/s.
+    pub cartesian_speed: f64,
+    /// Seconds budgeted for each gripper command (Baxter's electric gripper closes in about 1 s).
+    pub gripper_time: f64,
+    /// A joint closer than this to a limit is warned about, radians.
+    pub limit_margin: f64,
+    /// Manipulability below this is warned about.
+    pub min_manipulability: f64,
+    /// Smallest distance between the two gripper frames, metres.
+    pub gripper_clearance: f64,
+    /// Largest distance of a gripper from its straight line between waypoints, metres.
+    pub path_tolerance: f64,
+    /// Largest distance between consecutive waypoints of a straight line, metres.
+    pub max_cartesian_step: f64,
+    /// Joint-space step of the collision checks between waypoints, radians.
+    pub collision_step: f64,
+    /// A joint change larger than this between close waypoints of a line is a flip, radians.
+    pub flip_threshold: f64,
+    /// How high above the table top a sliding gripper must stay, metres.
+    pub table_clearance: f64,
+    /// Grid spacing of fine-tune envelope verification, metres (`None`: half the largest
+    /// extent of each envelope, at least 1 cm, so the centre, the extremes of each axis and the
+    /// points between are verified).
+    pub envelope_resolution: Option<f64>,
+}
+
+impl Default for BackendOptions {
+    fn default() -> BackendOptions {
+        BackendOptions {
+            kinematics: true,
+            velocity_scale: 0.5,
+            acceleration: 1.0,
+            cartesian_speed: 0.1,
+            gripper_time: 1.0,
+            limit_margin: 3f64.to_radians(),
+            min_manipulability: 0.02,
+            gripper_clearance: 0.08,
+            path_tolerance: 0.001,
+            max_cartesian_step: 0.05,
+            collision_step: 0.05,
+            flip_threshold: 0.5,
+            table_clearance: 0.01,
+            envelope_resolution: None,
+        }
+    }
+}
+
+/// Where the time of a compilation went (seconds; the per-stage figures are summed over the
+/// threads that lowered strategies in parallel).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Stats {
+    /// Wall time of the front end (reading, parsing, name/unit/type and gripper-state checks).
+    pub front_end: f64,
+    /// Wall time of the back end (all strategies, in parallel).
+    pub back_end: f64,
+    /// Inverse kinematics of path waypoints and goals.
+    pub ik: f64,
+    /// Collision and clearance checks of the paths.
+    pub collision: f64,
+    /// Fine-tune envelope verification (its IK and collision checks included).
+    pub envelopes: f64,
+    /// IK problems solved.
+    pub ik_solves: usize,
+    /// Configurations collision-checked.
+    pub collision_checks: usize,
+    /// Waypoints in the plans.
+    pub waypoints: usize,
+}
+
+impl Stats {
+    fn add(&mut self, o: &Stats) {
+        self.ik += o.ik;
+        self.collision += o.collision;
+        self.envelopes += o.envelopes;
+        self.ik_solves += o.ik_solves;
+        self.collision_checks += o.collision_checks;
+        self.waypoints += o.waypoints;
+    }
+}
+
+/// The result of [`compile`]: every diagnostic (front end and kinematics) and one plan per
+/// strategy without errors.
+#[derive(Debug, Clone)]
+pub struct Compiled {
+    /// The front end's report with the back end's diagnostics added (sorted).
+    pub report: Report,
+    /// The plans, in the order of `report.strategies` (strategies with kinematic errors have none).
+    pub plans: Vec<Plan>,
+    /// Where the time went.
+    pub stats: Stats,
+}
+
+/// One strategy lowered: its plan (when no error was found) and its diagnostics.
+#[derive(Debug, Clone)]
+pub struct Lowered {
+    /// The plan; `None` when a diagnostic of this strategy is an error.
+    pub plan: Option<Plan>,
+    /// The back end's diagnostics of this strategy.
+    pub diagnostics: Vec<Diagnostic>,
+    /// Where the time went.
+    pub stats: Stats,
+}
+
+/// Front end + lowering + kinematic checks of every strategy under `paths`, against `target`
+/// (whose workcell also resolves table references; `options.workcell` is ignored).
+pub fn compile(paths: &[PathBuf], options: &Options, target: &Target) -> Compiled {
+    let t0 = Instant::now();
+    let mut front = options.clone();
+    front.workcell = Some(target.workcell.clone());
+    let report = check(paths, &front);
+    let front_end = t0.elapsed().as_secs_f64();
+    compile_report(report, options, target, front_end)
+}
+
+/// Lowers the strategies of a front-end report (see [`compile`]).
+pub fn compile_report(mut report: Report, options: &Options, target: &Target, front_end: f64) -> Compiled {
+    let t1 = Instant::now();
+    let mut stats = Stats { front_end, ..Stats::default() };
+    if !options.backend.kinematics {
+        return Compiled { report, plans: Vec::new(), stats };
+    }
+    let lowered: Vec<Lowered> =
+        report.strategies.par_iter().map(|s| lower_strategy(s, &report, target, &options.backend)).collect();
+    let mut plans = Vec::new();
+    let mut diagnostics = Vec::new();
+    for l in lowered {
+        stats.add(&l.stats);
+        diagnostics.extend(l.diagnostics);
+        plans.extend(l.plan);
+    }
+    report.extend_diagnostics(diagnostics);
+    stats.back_end = t1.elapsed().as_secs_f64();
+    Compiled { report, plans, stats }
+}
+
+/// SHA-256 over the text of a strategy's file and every module it imports, in import order
+/// (each text followed by a NUL byte): the plan's `hashes.source`.
+pub fn source_hash(report: &Report, strategy: &CheckedStrategy) -> String {
+    let mut bytes = Vec::new();
+    let files =
+        report.imports.get(strategy.source.file.0 as usize).cloned().unwrap_or_else(|| vec![strategy.source.file]);
+    for f in files {
+        if let Some(src) = report.sources.get(f) {
+            bytes.extend_from_slice(src.text().as_bytes());
+            bytes.push(0);
+        }
+    }
+    drape_core::sha256_hex(&bytes)
+}
+
+/// Whether a plan still matches its strategy source (re-read from `plan.header.source` with the
+/// modules it imports), the robot description and the workcell of `target`.
+pub fn check_plan_fresh(plan: &Plan, target: &Target) -> Result<(), plan::Stale> {
+    let options = Options { workcell: Some(target.workcell.clone()), ..Options::default() };
+    let report = check(std::slice::from_ref(&plan.header.source), &options);
+    let current = report
+        .strategies
+        .iter()
+        .find(|s| s.id == plan.header.strategy)
+        .map(|s| source_hash(&report, s))
+        // The file is gone or no longer checks: its text is not what was compiled.
+        .unwrap_or_else(|| {
+            let text = std::fs::read(&plan.header.source).unwrap_or_default();
+            drape_core::sha256_hex(&text)
+        });
+    plan.check_fresh(Some(&current), &target.robot_hash, &target.workcell_hash)
+}
+
+/// Lowers one checked strategy of `report` against `target`.
+pub fn lower_strategy(strategy: &CheckedStrategy, report: &Report, target: &Target, opts: &BackendOptions) -> Lowered {
+    let mut l = Lowerer::new(strategy, report, target, opts);
+    let plan = l.run();
+    Lowered { plan: if l.failed { None } else { Some(plan) }, diagnostics: l.diags, stats: l.stats }
+}
+
+// ------------------------------------------------------------------------------ lowering machinery
+
+/// Baxter's untucked configuration: the seed of start poses.
+const UNTUCKED: PerArm<Joints> =
+    PerArm { left: [-0.08, -1.0, -1.19, 1.94, 0.67, 1.03, -0.5], right: [0.08, -1.0, 1.19, 1.94, -0.67, 1.03, 0.5] };
+
+/// The IK problem for a gripper at `position` under an orientation constraint.
+pub(crate) fn ik_target(position: Vec3, o: &ir::Orientation) -> IkTarget {
+    let t = Translation3::new(position[0], position[1], position[2]);
+    match *o {
+        ir::Orientation::Fixed { quaternion: [x, y, z, w] } => {
+            IkTarget::full(Isometry3::from_parts(t, UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z))))
+        }
+        ir::Orientation::Axis { axis } => IkTarget::free_yaw(Isometry3::from_parts(t, pointing(axis, 0.0))),
+        ir::Orientation::Free => IkTarget::free_yaw(Isometry3::from_parts(t, pointing([0.0, 0.0, -1.0], 0.0))),
+    }
+}
+
+fn lerp_q(a: &Joints, b: &Joints, u: f64) -> Joints {
+    std::array::from_fn(|i| a[i] + (b[i] - a[i]) * u)
+}
+
+fn lerp3(a: Vec3, b: Vec3, u: f64) -> Vec3 {
+    add_scaled(a, sub(b, a), u)
+}
+
+fn max_delta(a: &Joints, b: &Joints) -> (f64, usize) {
+    (0..7).map(|i| ((b[i] - a[i]).abs(), i)).fold((0.0, 0), |m, x| if x.0 > m.0 { x } else { m })
+}
+
+pub(crate) fn fmt_cm(v: Vec3) -> String {
+    let c = |x: f64| {
+        let r = (x * 1000.0).round() / 10.0;
+        if r == 0.0 { "0".to_string() } else { format!("{r} cm") }
+    };
+    format!("({}, {}, {})", c(v[0]), c(v[1]), c(v[2]))
+}
+
+/// A state of both arms at a waypoint, with the designed pose of each moving arm.
+#[derive(Clone)]
+struct Knot {
+    q: PerArm<Joints>,
+    pose: PerArm<Option<Pose>>,
+}
+
+/// A grasp's fine-tune slot waiting for the trajectory after it (the transition check).
+struct Pending {
+    slot: usize,
+    arm: Arm,
+    source: (SourceRef, Vec<SourceRef>),
+    /// The shifted final joints of each sample.
+    finals: Vec<([f64; 3], Joints)>,
+}
+
+struct Lowerer<'a> {
+    strategy: &'a CheckedStrategy,
+    report: &'a Report,
+    target: &'a Target,
+    opts: &'a BackendOptions,
+    q: PerArm<Joints>,
+    diags: Vec<Diagnostic>,
+    stats: Stats,
+    failed: bool,
+    src: (SourceRef, Vec<SourceRef>),
+    reported: HashSet<(Code, Option<Arm>)>,
+    slots: Vec<plan::FineTuneSlot>,
+    pending: Option<Pending>,
+    /// The line being sampled already has an error.
+    line_broken: bool,
+}
+
+impl<'a> Lowerer<'a> {
+    fn new(strategy: &'a CheckedStrategy, report: &'a Report, target: &'a Target, opts: &'a BackendOptions) -> Self {
+        Lowerer {
+            strategy,
+            report,
+            target,
+            opts,
+            q: UNTUCKED,
+            diags: Vec::new(),
+            stats: Stats::default(),
+            failed: false,
+            src: (strategy.start.source, Vec::new()),
+            reported: HashSet::new(),
+            slots: Vec::new(),
+            pending: None,
+            line_broken: false,
+        }
+    }
+
+    fn chain(&self, arm: Arm) -> &'a drape_robot::Chain {
+        self.target.robot.arm(arm)
+    }
+
+    fn fk_pose(&self, arm: Arm, q: &Joints) -> Pose {
+        Pose::from_isometry(&self.chain(arm).fk(q))
+    }
+
+    fn tool_point(&self, arm: Arm, q: &Joints) -> Vector3<f64> {
+        self.chain(arm).fk_frame(q).p
+    }
+
+    // ------------------------------------------------------------------ diagnostics
+
+    fn report_at(
+        &mut self,
+        src: &(SourceRef, Vec<SourceRef>),
+        code: Code,
+        arm: Option<Arm>,
+        message: String,
+        label: &str,
+        help: &str,
+    ) {
+        if !self.reported.insert((code, arm)) {
+            return;
+        }
+        let mut d = Diagnostic::new(code, message).with_primary(src.0.file, src.0.span, label).with_help(help);
+        for call in src.1.iter().rev() {
+            d = d.with_secondary(call.file, call.span, "in the routine called here");
+        }
+        if d.is_error() {
+            self.failed = true;
+        }
+        self.diags.push(d);
+    }
+
+    fn report(&mut self, code: Code, arm: Option<Arm>, message: String, label: &str, help: &str) {
+        let src = self.src.clone();
+        self.report_at(&src, code, arm, message, label, help);
+    }
+
+    fn unreachable(&mut self, arm: Arm, f: &IkFailure, what: &str) {
+        let limits = if f.at_limits.is_empty() {
+            String::new()
+        } else {
+            format!("; joints at their limits there: {}", f.at_limits.join(", "))
+        };
+        self.report(
+            Code::UnreachablePose,
+            Some(arm),
+            format!(
+                "the {arm} arm cannot reach {what}: the closest it gets is {:.1} mm and {:.1} deg off{limits}",
+                f.position_error * 1e3,
+                f.rotation_error.to_degrees()
+            ),
+            "unreachable for Baxter",
+            "move the target towards that arm's shoulder, or relax its orientation (`pointing D` without `yaw`)",
+        );
+    }
+
+    // ------------------------------------------------------------------ IK
+
+    fn ik(&mut self, arm: Arm, target: &IkTarget, seed: &Joints, restarts: u32) -> Result<IkSolution, IkFailure> {
+        let t = Instant::now();
+        let opts = IkOptions { max_restarts: restarts, closest_to_seed: true, ..IkOptions::default() };
+        let r = self.chain(arm).solve_ik(target, seed, &opts);
+        self.stats.ik += t.elapsed().as_secs_f64();
+        self.stats.ik_solves += 1;
+        r
+    }
+
+    /// A goal of a free-space motion: near the seed, collision-free against `other` if possible.
+    fn solve_goal(&mut self, arm: Arm, target: &IkTarget, seed: &Joints, other: &Joints, what: &str) -> Joints {
+        let sol = match self.ik(arm, target, seed, 0).or_else(|_| self.ik(arm, target, seed, 100)) {
+            Ok(s) => s.joints,
+            Err(f) => {
+                self.unreachable(arm, &f, what);
+                return f.best;
+            }
+        };
+        let pair = |q: Joints| match arm {
+            Arm::Left => PerArm { left: q, right: *other },
+            Arm::Right => PerArm { left: *other, right: q },
+        };
+        if !self.collides(&pair(sol)) {
+            return sol;
+        }
+        let t = Instant::now();
+        let opts = IkOptions { max_restarts: 20, closest_to_seed: true, ..IkOptions::default() };
+        let free = self.target.collision.solve_ik_collision_free(arm, target, seed, other, &opts, 12);
+        self.stats.ik += t.elapsed().as_secs_f64();
+        self.stats.ik_solves += 12;
+        free.map(|s| s.joints).unwrap_or(sol)
+    }
+
+    // ------------------------------------------------------------------ checks
+
+    fn collides(&mut self, q: &PerArm<Joints>) -> bool {
+        let t = Instant::now();
+        let c = self.target.collision.in_collision(&q.left, &q.right);
+        self.stats.collision += t.elapsed().as_secs_f64();
+        self.stats.collision_checks += 1;
+        c
+    }
+
+    fn clearance(&self, q: &PerArm<Joints>) -> f64 {
+        (self.tool_point(Arm::Left, &q.left) - self.tool_point(Arm::Right, &q.right)).norm()
+    }
+
+    /// Collision and clearance of one configuration; reports the first problem of the step.
+    fn check_collision(&mut self, q: &PerArm<Joints>, moving: &[Arm], at: &str) -> bool {
+        let mut ok = true;
+        if self.collides(q) {
+            let t = Instant::now();
+            let contacts = self.target.collision.colliding_pairs(&q.left, &q.right);
+            self.stats.collision += t.elapsed().as_secs_f64();
+            let list: Vec<String> = contacts
+                .iter()
+                .take(3)
+                .map(|c| format!("{} <-> {} ({:.1} mm deep)", c.a, c.b, c.depth * 1e3))
+                .collect();
+            let arm = if moving.len() == 1 { Some(moving[0]) } else { None };
+            self.report(
+                Code::Collision,
+                arm,
+                format!("collision {at}: {}", list.join(", ")),
+                "collides",
+                "move the target away from the obstacle, approach from another side, or add a `move` around it",
+            );
+            ok = false;
+        }
+        let d = self.clearance(q);
+        if d < self.opts.gripper_clearance {
+            self.report(
+                Code::GrippersTooClose,
+                None,
+                format!(
+                    "the grippers come {:.1} cm apart {at}, closer than the {:.0} cm clearance",
+                    d * 100.0,
+                    self.opts.gripper_clearance * 100.0
+                ),
+                "grippers too close",
+                "keep the grippers further apart",
+            );
+            ok = false;
+        }
+        ok
+    }
+
+    /// Limits and manipulability of the moving arms at a waypoint (warnings).
+    fn check_joints(&mut self, q: &PerArm<Joints>, moving: &[Arm], at: &str) {
+        for &arm in moving {
+            let chain = self.chain(arm);
+            let joints = q.get(arm);
+            let near = chain.near_limits(joints, self.opts.limit_margin);
+            if let Some(n) = near.iter().min_by(|a, b| (a.value - a.limit).abs().total_cmp(&(b.value - b.limit).abs()))
+            {
+                self.report(
+                    Code::NearJointLimit,
+                    Some(arm),
+                    format!(
+                        "{} = {:.1} deg is {:.1} deg from its {} limit {:.1} deg {at}",
+                        n.name,
+                        n.value.to_degrees(),
+                        (n.value - n.limit).abs().to_degrees(),
+                        if n.upper { "upper" } else { "lower" },
+                        n.limit.to_degrees()
+                    ),
+                    "a joint near its limit",
+                    "move the target towards the middle of the arm's workspace, or change its orientation",
+                );
+            }
+            let m = chain.manipulability(joints);
+            if m < self.opts.min_manipulability {
+                self.report(
+                    Code::NearSingularity,
+                    Some(arm),
+                    format!(
+                        "the {arm} arm's manipulability is {m:.4} {at} (below {}): close to a singularity",
+                        self.opts.min_manipulability
+                    ),
+                    "near a singularity",
+                    "keep the target a little closer to the shoulder",
+                );
+            }
+        }
+    }
+
+    /// Collision checks of the joint-space interpolation between two configurations.
+    fn check_between(&mut self, a: &PerArm<Joints>, b: &PerArm<Joints>, moving: &[Arm], at: &str) -> bool {
+        let d = max_delta(&a.left, &b.left).0.max(max_delta(&a.right, &b.right).0);
+        let n = (d / self.opts.collision_step).ceil() as usize;
+        for k in 1..n {
+            let u = k as f64 / n as f64;
+            let q = PerArm { left: lerp_q(&a.left, &b.left, u), right: lerp_q(&a.right, &b.right, u) };
+            if !self.check_collision(&q, moving, at) {
+                return false;
+            }
+        }
+        true
+    }
+
+    // ------------------------------------------------------------------ trajectories
+
+    fn finish_trajectory(
+        &mut self,
+        motion: plan::Motion,
+        slot: Option<usize>,
+        moving: &[Arm],
+        knots: Vec<Knot>,
+        speed: Option<f64>,
+    ) -> Trajectory {
+        if let Some(next) = knots.get(1) {
+            let (base, next) = (knots[0].q, next.q);
+            self.finish_pending(&base, &next);
+        }
+        let mut velocity = Vec::new();
+        for &arm in moving {
+            velocity.extend(self.chain(arm).velocity_limits().iter().map(|v| v * self.opts.velocity_scale));
+        }
+        let flat: Vec<Vec<f64>> =
+            knots.iter().map(|k| moving.iter().flat_map(|a| k.q.get(*a).iter().copied()).collect()).collect();
+        let chords: Vec<f64> = knots
+            .windows(2)
+            .map(|w| {
+                moving
+                    .iter()
+                    .map(|a| {
+                        let p = |k: &Knot| k.pose.get(*a).map(|p| p.position).unwrap_or([0.0; 3]);
+                        norm(sub(p(&w[1]), p(&w[0])))
+                    })
+                    .fold(0.0, f64::max)
+            })
+            .collect();
+        let cartesian = motion == plan::Motion::Cartesian;
+        let limits = timing::Limits {
+            velocity: &velocity,
+            acceleration: self.opts.acceleration,
+            cartesian_speed: if cartesian { Some(speed.unwrap_or(self.opts.cartesian_speed)) } else { speed },
+            stop_at_knots: !cartesian,
+        };
+        let times = timing::parameterise(&flat, &chords, &limits);
+        self.stats.waypoints += knots.len();
+        let points = knots
+            .into_iter()
+            .zip(times)
+            .map(|(k, time)| {
+                let point = |arm: Arm| {
+                    moving.contains(&arm).then(|| plan::ArmPoint {
+                        joints: *k.q.get(arm),
+                        pose: k.pose.get(arm).unwrap_or_else(|| Pose::IDENTITY),
+                    })
+                };
+                Waypoint { time, left: point(Arm::Left), right: point(Arm::Right) }
+            })
+            .collect();
+        Trajectory { motion, fine_tune_slot: slot, points }
+    }
+
+    fn knot_here(&self, moving: &[Arm]) -> Knot {
+        let pose = |arm: Arm| moving.contains(&arm).then(|| self.fk_pose(arm, self.q.get(arm)));
+        Knot { q: self.q, pose: PerArm { left: pose(Arm::Left), right: pose(Arm::Right) } }
+    }
+
+    /// Designed pose of a solved waypoint: the target position, the fixed orientation or the one
+    /// the solver chose about a free axis.
+    fn designed_pose(&self, arm: Arm, position: Vec3, o: &ir::Orientation, q: &Joints) -> Pose {
+        let fk = self.fk_pose(arm, q);
+        let orientation = match *o {
+            ir::Orientation::Fixed { quaternion } => quaternion,
+            _ => fk.orientation,
+        };
+        Pose { position, orientation }
+    }
+
+    /// A free-space motion of one or both arms through their goals (stopping at each).
+    fn joint_move(
+        &mut self,
+        goals: &[(Arm, Vec<ir::ArmPose>)],
+        speed: Option<f64>,
+        slot: Option<usize>,
+        what: &str,
+    ) -> Trajectory {
+        let moving: Vec<Arm> = goals.iter().map(|g| g.0).collect();
+        let start = self.knot_here(&moving);
+        // Each arm's sequence of (joints, designed pose), its current state first.
+        let mut seqs: Vec<(Arm, Vec<(Joints, Pose)>)> = Vec::new();
+        for (arm, poses) in goals {
+            let arm = *arm;
+            let mut seq = vec![(*self.q.get(arm), start.pose.get(arm).unwrap_or(Pose::IDENTITY))];
+            let other = *self.q.get(arm.other());
+            for (i, p) in poses.iter().enumerate() {
+                let seed = seq.last().expect("non-empty").0;
+                let label = if poses.len() > 1 && i + 1 < poses.len() {
+                    format!("waypoint {} of the {what} ({})", i + 1, fmt_cm(p.position))
+                } else {
+                    format!("the {what} {}", fmt_cm(p.position))
+                };
+                let q = self.solve_goal(arm, &ik_target(p.position, &p.orientation), &seed, &other, &label);
+                seq.push((q, self.designed_pose(arm, p.position, &p.orientation, &q)));
+            }
+            seqs.push((arm, seq));
+        }
+        let n = seqs.iter().map(|s| s.1.len() - 1).max().unwrap_or(0).max(1);
+        let mut knots = vec![start];
+        for m in 1..=n {
+            let mut k = Knot { q: self.q, pose: PerArm { left: None, right: None } };
+            for (arm, seq) in &seqs {
+                let count = seq.len() - 1;
+                let u = m as f64 * count as f64 / n as f64;
+                let i = (u.floor() as usize).min(count);
+                let frac = u - i as f64;
+                let (q, pose) = if i >= count || frac < 1e-9 {
+                    seq[i]
+                } else {
+                    let q = lerp_q(&seq[i].0, &seq[i + 1].0, frac);
+                    (q, self.fk_pose(*arm, &q))
+                };
+                *k.q.get_mut(*arm) = q;
+                *k.pose.get_mut(*arm) = Some(pose);
+            }
+            knots.push(k);
+        }
+        for i in 1..knots.len() {
+            let at = format!("at waypoint {i} of {} of the {what}", knots.len() - 1);
+            let between = format!("on the way to waypoint {i} of {} of the {what}", knots.len() - 1);
+            let (a, b) = (knots[i - 1].q, knots[i].q);
+            if self.check_collision(&b, &moving, &at) {
+                self.check_between(&a, &b, &moving, &between);
+            }
+            self.check_joints(&b, &moving, &at);
+        }
+        self.q = knots.last().expect("knots").q;
+        self.finish_trajectory(plan::Motion::Joint, slot, &moving, knots, speed)
+    }
+
+    /// A straight Cartesian line of one or both arms (orientation constraints kept), sampled
+    /// adaptively; returns the trajectory.
+    fn line(
+        &mut self,
+        arms: &[(Arm, Vec3, Vec3, ir::Orientation)],
+        speed: Option<f64>,
+        slot: Option<usize>,
+        what: &str,
+    ) -> Trajectory {
+        let moving: Vec<Arm> = arms.iter().map(|a| a.0).collect();
+        let length = arms.iter().map(|a| norm(sub(a.2, a.1))).fold(0.0, f64::max);
+        let start = self.knot_here(&moving);
+        let mut accepted: Vec<(f64, PerArm<Joints>)> = vec![(0.0, self.q)];
+        let solve_at = |me: &mut Self, t: f64, seed: &PerArm<Joints>| -> PerArm<Joints> {
+            let mut q = *seed;
+            for (arm, from, to, o) in arms {
+                let p = lerp3(*from, *to, t);
+                let target = ik_target(p, o);
+                let s = *seed.get(*arm);
+                let solved = match me.ik(*arm, &target, &s, 0) {
+                    Ok(sol) => sol.joints,
+                    // One error per line is enough: the rest of it follows the best effort.
+                    Err(f) if me.line_broken => f.best,
+                    Err(_) => match me.ik(*arm, &target, &s, 100) {
+                        Ok(sol) => {
+                            let (jump, j) = max_delta(&s, &sol.joints);
+                            if jump > me.opts.flip_threshold {
+                                me.line_broken = true;
+                                let name = me.chain(*arm).joint_names()[j].clone();
+                                me.report(
+                                    Code::ConfigurationFlip,
+                                    Some(*arm),
+                                    format!(
+                                        "the {arm} arm must flip during the {what}: {name} jumps {:.0} deg {:.0} mm along the line",
+                                        jump.to_degrees(),
+                                        t * length * 1e3
+                                    ),
+                                    "no continuous joint path along this line",
+                                    "shorten the line, change the orientation so the wrist stays mid-range, or `move` the arm into a better configuration first",
+                                );
+                            }
+                            sol.joints
+                        }
+                        Err(f) => {
+                            me.line_broken = true;
+                            me.unreachable(
+                                *arm,
+                                &f,
+                                &format!("the {what} {:.0} mm along the line at {}", t * length * 1e3, fmt_cm(p)),
+                            );
+                            f.best
+                        }
+                    },
+                };
+                *q.get_mut(*arm) = solved;
+            }
+            q
+        };
+        self.line_broken = false;
+        let q1 = solve_at(self, 1.0, &self.q.clone());
+        let mut stack = vec![(0.0, self.q, 1.0, q1, 0u32)];
+        while let Some((t0, q0, t1, q1, depth)) = stack.pop() {
+            let seg = length * (t1 - t0);
+            let mut dev = 0.0f64;
+            for (arm, from, to, _) in arms {
+                let mid = lerp_q(q0.get(*arm), q1.get(*arm), 0.5);
+                let p = self.tool_point(*arm, &mid);
+                dev = dev.max((p - Vector3::from(lerp3(*from, *to, (t0 + t1) / 2.0))).norm());
+            }
+            let split = dev > self.opts.path_tolerance || seg > self.opts.max_cartesian_step;
+            if split && depth < 12 && !self.line_broken {
+                let tm = (t0 + t1) / 2.0;
+                let qm = solve_at(self, tm, &q0);
+                stack.push((tm, qm, t1, q1, depth + 1));
+                stack.push((t0, q0, tm, qm, depth + 1));
+                continue;
+            }
+            for (arm, _, _, _) in arms {
+                let (jump, j) = max_delta(q0.get(*arm), q1.get(*arm));
+                if jump > self.opts.flip_threshold && !self.line_broken {
+                    let name = self.chain(*arm).joint_names()[j].clone();
+                    self.report(
+                        Code::ConfigurationFlip,
+                        Some(*arm),
+                        format!(
+                            "the {arm} arm must flip during the {what}: {name} jumps {:.0} deg {:.0} mm along the line",
+                            jump.to_degrees(),
+                            t1 * length * 1e3
+                        ),
+                        "no continuous joint path along this line",
+                        "shorten the line, change the orientation so the wrist stays mid-range, or `move` the arm into a better configuration first",
+                    );
+                }
+            }
+            accepted.push((t1, q1));
+        }
+        let mut knots = vec![start];
+        for (t, q) in accepted.iter().skip(1) {
+            let mut k = Knot { q: *q, pose: PerArm { left: None, right: None } };
+            for (arm, from, to, o) in arms {
+                *k.pose.get_mut(*arm) = Some(self.designed_pose(*arm, lerp3(*from, *to, *t), o, q.get(*arm)));
+            }
+            knots.push(k);
+        }
+        let n = knots.len() - 1;
+        for i in 1..knots.len() {
+            let at = format!("at waypoint {i} of {n} of the {what}");
+            let (a, b) = (knots[i - 1].q, knots[i].q);
+            if self.check_collision(&b, &moving, &at) {
+                self.check_between(&a, &b, &moving, &at);
+            }
+            self.check_joints(&b, &moving, &at);
+        }
+        self.q = knots.last().expect("knots").q;
+        self.finish_trajectory(plan::Motion::Cartesian, slot, &moving, knots, speed)
+    }
+
+    // ------------------------------------------------------------------ steps
+
+    fn run(&mut self) -> Plan {
+        let s = self.strategy;
+        // Start poses: from the untucked configuration, collision-free if possible.
+        for arm in Arm::BOTH {
+            let p = s.start.poses.get(arm);
+            let other = *self.q.get(arm.other());
+            let q = self.solve_goal(
+                arm,
+                &ik_target(p.position, &p.orientation),
+                &UNTUCKED.get(arm).clone(),
+                &other,
+                &format!("its start pose {}", fmt_cm(p.position)),
+            );
+            *self.q.get_mut(arm) = q;
+        }
+        let q0 = self.q;
+        self.check_collision(&q0, &Arm::BOTH, "at the start");
+        self.check_joints(&q0, &Arm::BOTH, "at the start");
+        let start = plan::StartState {
+            holding: s.start.holder,
+            joints: self.q,
+            poses: PerArm {
+                left: self.designed_pose(
+                    Arm::Left,
+                    s.start.poses.left.position,
+                    &s.start.poses.left.orientation,
+                    &q0.left,
+                ),
+                right: self.designed_pose(
+                    Arm::Right,
+                    s.start.poses.right.position,
+                    &s.start.poses.right.orientation,
+                    &q0.right,
+                ),
+            },
+        };
+        let mut steps = Vec::new();
+        let mut time = 0.0;
+        for (index, step) in s.steps.iter().enumerate() {
+            self.src = (step.source, step.called_from.clone());
+            self.reported.clear();
+            let (kind, actions) = self.step(index, step);
+            let duration: f64 = actions
+                .iter()
+                .map(|a| match a {
+                    plan::Action::Move(t) => t.duration(),
+                    plan::Action::Gripper { .. } => self.opts.gripper_time,
+                    plan::Action::Wait { duration } => *duration,
+                    plan::Action::FineTune { .. } => 0.0,
+                })
+                .sum();
+            steps.push(plan::Step {
+                index,
+                kind,
+                label: self.label(&step.source),
+                span: self.span(&step.source, &step.called_from),
+                start_time: time,
+                duration,
+                actions,
+            });
+            time += duration;
+        }
+        let header = plan::Header {
+            drape_version: env!("CARGO_PKG_VERSION").to_string(),
+            strategy: s.id,
+            description: s.docs.clone(),
+            source: s.path.clone(),
+            hashes: plan::Hashes {
+                source: source_hash(self.report, s),
+                robot: self.target.robot_hash.clone(),
+                workcell: self.target.workcell_hash.clone(),
+            },
+            tool_offset: self.target.robot.tool_offset(),
+            timing: plan::Timing {
+                velocity_scale: self.opts.velocity_scale,
+                acceleration: self.opts.acceleration,
+                cartesian_speed: self.opts.cartesian_speed,
+                gripper_time: self.opts.gripper_time,
+            },
+            duration: time,
+        };
+        Plan { schema: plan::PLAN_SCHEMA, header, start, steps, fine_tune_slots: std::mem::take(&mut self.slots) }
+    }
+
+    fn step(&mut self, index: usize, step: &ir::Step) -> (plan::StepKind, Vec<plan::Action>) {
+        use plan::Action as A;
+        match &step.action {
+            ir::Action::Grasp(g) => (plan::StepKind::Grasp, self.grasp(index, g)),
+            ir::Action::Release { arms } => (
+                plan::StepKind::Release,
+                arms.iter().map(|a| A::Gripper { arm: *a, command: plan::GripperCommand::Open }).collect(),
+            ),
+            ir::Action::Stretch(st) => {
+                let arms: Vec<_> = Arm::BOTH
+                    .iter()
+                    .map(|a| {
+                        let m = st.motion.get(*a);
+                        (*a, m.start, m.end, step_orientation(step, *a))
+                    })
+                    .collect();
+                (plan::StepKind::Stretch, vec![A::Move(self.line(&arms, st.speed, None, "stretch"))])
+            }
+            ir::Action::Slide(sl) => {
+                let o = |a: Arm| step_orientation(step, a);
+                let phase1: Vec<_> =
+                    Arm::BOTH.iter().map(|a| (*a, sl.paths.get(*a).start, sl.paths.get(*a).over, o(*a))).collect();
+                let phase2: Vec<_> =
+                    Arm::BOTH.iter().map(|a| (*a, sl.paths.get(*a).over, sl.paths.get(*a).end, o(*a))).collect();
+                let t1 = self.line(&phase1, sl.speed, None, "slide over the table");
+                let t2 = self.line(&phase2, sl.speed, None, "slide down onto the table");
+                self.check_slide(&[&t1, &t2]);
+                (plan::StepKind::Slide, vec![A::Move(t1), A::Move(t2)])
+            }
+            ir::Action::Move(m) => {
+                let goals: Vec<(Arm, Vec<ir::ArmPose>)> = m
+                    .motions
+                    .iter()
+                    .map(|am| (am.arm, am.via.iter().copied().chain(std::iter::once(am.target)).collect()))
+                    .collect();
+                (plan::StepKind::Move, vec![A::Move(self.joint_move(&goals, m.speed, None, "move target"))])
+            }
+            ir::Action::Wait { seconds } => (plan::StepKind::Wait, vec![A::Wait { duration: *seconds }]),
+        }
+    }
+
+    fn grasp(&mut self, index: usize, g: &ir::Grasp) -> Vec<plan::Action> {
+        use plan::Action as A;
+        let mut actions = Vec::new();
+        let slot = g.fine_tune.as_ref().map(|_| self.slots.len());
+        if let Some(slot) = slot {
+            actions.push(A::FineTune { slot });
+        }
+        let o = g.target.orientation;
+        let first = match &g.approach {
+            Some(a) => ir::ArmPose { position: a.pre_grasp, orientation: o },
+            None => g.target,
+        };
+        let what = if g.approach.is_some() { "pre-grasp point" } else { "grasp point" };
+        let mut trajs = vec![self.joint_move(&[(g.arm, vec![first])], None, slot, what)];
+        let mut names = vec![if g.approach.is_some() { "pre-grasp" } else { "grasp" }];
+        if let Some(a) = &g.approach {
+            trajs.push(self.line(&[(g.arm, a.pre_grasp, g.target.position, o)], None, slot, "approach"));
+            names.push("approach");
+        }
+        let close_at = trajs.len();
+        if let Some(r) = &g.retreat {
+            trajs.push(self.line(&[(g.arm, g.target.position, r.end, o)], None, slot, "retreat"));
+            names.push("retreat");
+        }
+        if let (Some(slot), Some(ft)) = (slot, &g.fine_tune) {
+            let verified = self.verify_envelope(slot, g.arm, &o, ft, &trajs, &names);
+            let envelope = match ft.max_correction {
+                ir::Correction::Sphere { radius } => plan::Envelope::Sphere { radius },
+                ir::Correction::Box { half_extents } => plan::Envelope::Box { half_extents },
+            };
+            self.slots.push(plan::FineTuneSlot {
+                id: slot,
+                step: index,
+                arm: g.arm,
+                designed: g.target.position,
+                search_radius: ft.search_radius,
+                offset: ft.offset,
+                envelope,
+                verified,
+            });
+        }
+        let count = trajs.len();
+        for (i, t) in trajs.into_iter().enumerate() {
+            if i == close_at {
+                actions.push(A::Gripper { arm: g.arm, command: plan::GripperCommand::Close });
+            }
+            actions.push(A::Move(t));
+        }
+        if close_at == count {
+            actions.push(A::Gripper { arm: g.arm, command: plan::GripperCommand::Close });
+        }
+        actions
+    }
+
+    /// Grippers over the table stay above its top; the slide ends over the table.
+    fn check_slide(&mut self, trajs: &[&Trajectory]) {
+        let table = self.target.workcell.table.clone();
+        let floor = table.top_z() + self.opts.table_clearance;
+        let mut lowest: Option<(f64, Arm, Vec3)> = None;
+        for t in trajs {
+            for p in &t.points {
+                for arm in Arm::BOTH {
+                    if let Some(a) = p.arm(arm) {
+                        let [x, y, z] = a.pose.position;
+                        if table.contains_xy(x, y) && z < floor && lowest.is_none_or(|l| z < l.0) {
+                            lowest = Some((z, arm, a.pose.position));
+                        }
+                    }
+                }
+            }
+        }
+        if let Some((z, arm, at)) = lowest {
+            self.report(
+                Code::SlideBelowTable,
+                Some(arm),
+                format!(
+                    "the {arm} gripper slides {:.1} cm above the table top at {} (at least {:.0} cm needed)",
+                    (z - table.top_z()) * 100.0,
+                    fmt_cm(at),
+                    self.opts.table_clearance * 100.0
+                ),
+                "too low over the table",
+                "end the slide 1-2 cm above the top, e.g. `onto table.near_edge + (6 cm, 0, 2 cm)`",
+            );
+        }
+        if let Some(last) = trajs.last().and_then(|t| t.points.last()) {
+            for arm in Arm::BOTH {
+                if let Some(a) = last.arm(arm) {
+                    let [x, y, _] = a.pose.position;
+                    if !table.contains_xy(x, y) {
+                        self.report(
+                            Code::SlideBelowTable,
+                            Some(arm),
+                            format!("the {arm} gripper ends the slide off the table, at {}", fmt_cm(a.pose.position)),
+                            "the garment is not laid on the table",
+                            "end the slide over the table top",
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    fn label(&self, src: &SourceRef) -> String {
+        let text = self.report.sources.get(src.file).map(|f| f.text()).unwrap_or("");
+        let raw = text.get(src.span.start..src.span.end).unwrap_or("");
+        let words: Vec<&str> = raw.split_whitespace().collect();
+        let mut s = words.join(" ");
+        if s.len() > 120 {
+            let cut = (0..=117).rev().find(|i| s.is_char_boundary(*i)).unwrap_or(0);
+            s.truncate(cut);
+            s.push_str("...");
+        }
+        s
+    }
+
+    fn span(&self, src: &SourceRef, called_from: &[SourceRef]) -> plan::SourceSpan {
+        let one = |r: &SourceRef, parent: Option<Box<plan::SourceSpan>>| {
+            let loc = self.report.sources.location(r.file, r.span);
+            let file = self.report.sources.get(r.file).map(|f| f.path().to_path_buf()).unwrap_or_default();
+            let (line, column, end_line, end_column) =
+                loc.map(|l| (l.line, l.column, l.end_line, l.end_column)).unwrap_or((0, 0, 0, 0));
+            plan::SourceSpan {
+                file,
+                line: line as u32,
+                column: column as u32,
+                end_line: end_line as u32,
+                end_column: end_column as u32,
+                called_from: parent,
+            }
+        };
+        // The innermost `do` is the direct caller.
+        let mut parent: Option<Box<plan::SourceSpan>> = None;
+        for call in called_from {
+            parent = Some(Box::new(one(call, parent)));
+        }
+        one(src, parent)
+    }
+}
+
+/// The orientation constraint an arm keeps during a step (its state after the step).
+fn step_orientation(step: &ir::Step, arm: Arm) -> ir::Orientation {
+    step.after.get(arm).pose.orientation
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::MemoryLoader;
+
+    fn compile_text(text: &str) -> Compiled {
+        let mut files = MemoryLoader::new();
+        files.insert("lib/towel/3.drape", text);
+        let target = Target::builtin();
+        let options = Options { workcell: Some(target.workcell.clone()), ..Options::default() };
+        let report = crate::check_with(&files, &["lib".into()], &options);
+        compile_report(report, &options, &target, 0.0)
+    }
+
+    #[test]
+    fn an_unreachable_grasp_is_e0401_with_numbers() {
+        let c = compile_text(
+            "home left = (75 cm, 60 cm, 5 cm) pointing down
+            strategy towel/3 {
+                start right holds at (55 cm, 1 cm, 40 cm) pointing down
+                grasp left at (1.6 m, 20 cm, 0) pointing down
+                release right
+                move left to (60 cm, 20 cm, -21 cm)
+                release left
+            }",
+        );
+        let d = c.report.diagnostics.iter().find(|d| d.code == Code::UnreachablePose).expect("E0401");
+        assert!(d.message.contains("mm and") && d.message.contains("deg off"), "{}", d.message);
+        assert!(c.plans.is_empty());
+    }
+}
