@@ -24,6 +24,16 @@ fn every_example_strategy_compiles() {
     let c = compiled();
     let r = HumanRenderer::plain();
     let text: String = c.report.diagnostics.iter().map(|d| r.render(d, &c.report.sources)).collect();
+    for d in &c.report.diagnostics {
+        let loc = d.primary.as_ref().and_then(|p| c.report.sources.location(p.file, p.span));
+        println!(
+            "{} {}:{} {}",
+            d.code.id(),
+            loc.as_ref().map_or("", |l| l.file.as_str()),
+            loc.as_ref().map_or(0, |l| l.line),
+            d.message
+        );
+    }
     assert!(!c.report.has_errors(), "{text}");
     assert_eq!(c.plans.len(), c.report.strategies.len());
     assert!(c.plans.len() >= 5, "{} plans", c.plans.len());

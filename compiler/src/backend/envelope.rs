@@ -98,9 +98,11 @@ impl Lowerer<'_> {
             let mut prev = first.1;
             for (k, (p, designed, what)) in waypoints.iter().enumerate().skip(1) {
                 let target = ik_target(add_scaled(*p, *c, 1.0), o);
+                // Seeded as the runtime will seed it: from the designed path, then from the
+                // previous shifted waypoint.
                 let solved = chain
-                    .solve_ik(&target, &prev, &local)
-                    .or_else(|_| chain.solve_ik(&target, designed, &local))
+                    .solve_ik(&target, designed, &local)
+                    .or_else(|_| chain.solve_ik(&target, &prev, &local))
                     .or_else(|_| chain.solve_ik(&target, designed, &global));
                 let q = match solved {
                     Ok(s) => s.joints,

@@ -86,7 +86,7 @@ impl Default for BackendOptions {
             cartesian_speed: 0.1,
             gripper_time: 1.0,
             limit_margin: 3f64.to_radians(),
-            min_manipulability: 0.02,
+            min_manipulability: 0.015,
             gripper_clearance: 0.08,
             path_tolerance: 0.001,
             max_cartesian_step: 0.05,

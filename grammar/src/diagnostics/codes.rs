@@ -543,7 +543,7 @@ codes! {
     /// A pose near a singularity.
     NearSingularity = ("W0402", "near-singularity", Warning) {
         summary: "the arm passes close to a singularity",
-        what: "At a waypoint the arm's manipulability (sqrt(det(J J^T))) is below 0.02 (about 0.1 in \
+        what: "At a waypoint the arm's manipulability (sqrt(det(J J^T))) is below 0.015 (about 0.1 in \
                the middle of Baxter's workspace): the arm is almost stretched out or a wrist is aligned.",
         why: "Near a singularity small Cartesian motions need large joint speeds, and the timing \
               stretches or the tracking error grows.",
