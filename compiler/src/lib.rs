@@ -9,7 +9,9 @@ pub mod ir;
 mod loader;
 mod lower;
 pub mod plan;
+pub mod render;
 pub mod target;
+pub mod thesis_csv;
 pub mod units;
 
 pub use backend::{
@@ -19,3 +21,4 @@ pub use check::{IoProblem, Options, Report, check, check_with};
 pub use loader::{FsLoader, Loader, MemoryLoader, PathKind};
 pub use lower::RELEASE_HEIGHT;
 pub use target::{Target, TargetError};
+pub use thesis_csv::export_csv;

@@ -51,3 +51,107 @@ fn every_example_strategy_compiles() {
     }
     println!("{text}");
 }
+
+/// Every joint waypoint of every plan, through forward kinematics, lands on the pose the plan
+/// says it was solved for, and the key targets are the strategy's designed points.
+#[test]
+fn plans_replay_through_fk_onto_their_targets() {
+    let c = compiled();
+    let target = Target::builtin();
+    let mut checked = 0;
+    for (plan, strategy) in c.plans.iter().zip(&c.report.strategies) {
+        assert_eq!(plan.header.strategy, strategy.id);
+        for (step, t) in plan.trajectories() {
+            for p in &t.points {
+                for arm in Arm::BOTH {
+                    let Some(a) = p.arm(arm) else { continue };
+                    let fk = target.robot.arm(arm).fk(&a.joints);
+                    let goal = a.pose.to_isometry();
+                    let dp = (fk.translation.vector - goal.translation.vector).norm();
+                    assert!(dp <= 1e-4, "{} step {}: {arm} is {:.3} mm off", strategy.id, step.index, dp * 1e3);
+                    let dr = fk.rotation.angle_to(&goal.rotation);
+                    // Free-yaw targets store the solved rotation; fixed ones the designed quaternion.
+                    assert!(
+                        dr <= 0.1f64.to_radians() + 1e-9,
+                        "{} step {}: {arm} {dr} rad off",
+                        strategy.id,
+                        step.index
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        // The designed targets of the IR: each step's end poses are where its last waypoint goes.
+        for (ir_step, step) in strategy.steps.iter().zip(&plan.steps) {
+            let Some(last) = step.actions.iter().rev().find_map(|a| match a {
+                plan::Action::Move(t) => t.points.last(),
+                _ => None,
+            }) else {
+                continue;
+            };
+            for arm in Arm::BOTH {
+                let Some(a) = last.arm(arm) else { continue };
+                let designed = ir_step.after.get(arm).pose;
+                let fk = target.robot.arm(arm).fk(&a.joints);
+                let d = (fk.translation.vector - Vector3::from(designed.position)).norm();
+                assert!(d <= 1e-4, "{} `{}`: {arm} ends {:.3} mm from its design", strategy.id, step.label, d * 1e3);
+                match designed.orientation {
+                    Orientation::Fixed { quaternion: [x, y, z, w] } => {
+                        let q = UnitQuaternion::from_quaternion(drape_robot::nalgebra::Quaternion::new(w, x, y, z));
+                        assert!(fk.rotation.angle_to(&q) <= 0.1f64.to_radians() + 1e-9);
+                    }
+                    Orientation::Axis { axis } => {
+                        let z = fk.rotation * Vector3::z();
+                        assert!(z.angle(&Vector3::from(axis)) <= 0.1f64.to_radians() + 1e-9);
+                    }
+                    Orientation::Free => {}
+                }
+            }
+        }
+        let _ = Action::Wait { seconds: 0.0 };
+    }
+    assert!(checked > 200, "only {checked} waypoints");
+}
+
+#[test]
+fn stale_and_corrupt_plans_are_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    // A private copy of the library, so that editing it does not race other tests.
+    let lib = dir.path().join("lib");
+    std::fs::create_dir_all(lib.join("towel")).unwrap();
+    for f in ["common.drape", "workcell.ron", "towel/3.drape"] {
+        std::fs::copy(library().join(f), lib.join(f)).unwrap();
+    }
+    let text = std::fs::read_to_string(library().join("workcell.ron"))
+        .unwrap()
+        .replace("../robot/baxter.ron", &library().join("../robot/baxter.ron").display().to_string());
+    std::fs::write(lib.join("workcell.ron"), text).unwrap();
+    let target = Target::load(&lib.join("workcell.ron")).unwrap();
+    let c = compile(&[lib.join("towel/3.drape")], &Options::default(), &target);
+    let plan = c.plans.first().expect("towel/3 compiles").clone();
+    assert!(drape_compiler::check_plan_fresh(&plan, &target).is_ok());
+    // The strategy (through an imported module) changes.
+    let common = std::fs::read_to_string(lib.join("common.drape")).unwrap();
+    std::fs::write(lib.join("common.drape"), common.replace("const clear = 5 cm", "const clear = 6 cm")).unwrap();
+    let stale = drape_compiler::check_plan_fresh(&plan, &target).unwrap_err();
+    assert_eq!(stale.what, "the strategy source");
+    std::fs::write(lib.join("common.drape"), common).unwrap();
+    assert!(drape_compiler::check_plan_fresh(&plan, &target).is_ok());
+    // The workcell changes.
+    let mut moved = target.workcell.clone();
+    moved.table.top_center[2] -= 0.01;
+    let other = Target::new(target.robot.clone(), moved, None);
+    assert_eq!(drape_compiler::check_plan_fresh(&plan, &other).unwrap_err().what, "the workcell");
+    // The robot changes.
+    let robot = target.robot.with_tool_offset(0.12).unwrap();
+    let other = Target::new(robot, target.workcell.clone(), None);
+    assert_eq!(drape_compiler::check_plan_fresh(&plan, &other).unwrap_err().what, "the robot description");
+    // A truncated plan file is corrupt, not stale.
+    let path = dir.path().join(Plan::file_name(plan.header.strategy));
+    plan.save(&path).unwrap();
+    let ron = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(&path, &ron[..ron.len() / 3]).unwrap();
+    let err = Plan::load(&path).unwrap_err();
+    assert!(matches!(err, plan::PlanError::Corrupt { .. }), "{err}");
+    assert!(err.to_string().contains("recompile"));
+}

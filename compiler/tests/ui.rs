@@ -5,12 +5,15 @@
 //! code its name starts with.
 //!
 //! A line `// ui: require-complete` in a case (in any file of a folder case) checks it with
-//! `--require-complete`.
+//! `--require-complete`. Cases of the kinematics codes (`E04xx`, `W04xx`) are compiled against
+//! the built-in Baxter and thesis lab (the back end's diagnostics included); cases of the thesis
+//! CSV codes (`E05xx`, `W05xx`) are folders of `designing_stage_N.csv` files, imported as
+//! `towel/1`.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use drape_compiler::{Options, check};
+use drape_compiler::{Options, Target, check, compile};
 use drape_grammar::diagnostics::{Code, HumanRenderer};
 
 fn ui_dir() -> PathBuf {
@@ -55,8 +58,23 @@ fn render(case: &Path) -> (String, Vec<Code>) {
     let case = root.join(case.file_name().expect("a name"));
     let options =
         Options { require_complete: wants_complete(&case), display_root: Some(root.clone()), ..Options::default() };
-    let report = check(&[case], &options);
+    let name = case.file_name().expect("a name").to_string_lossy().into_owned();
+    let range = name.get(1..3).unwrap_or("");
     let renderer = HumanRenderer::plain();
+    if range == "05" {
+        let shape = drape_core::Shape::Towel;
+        let configuration = drape_core::Configuration::new(1).expect("1 is a configuration");
+        let imported = drape_compiler::thesis_csv::import_dir(&case, shape, configuration).expect("an import case");
+        let mut out = String::new();
+        for d in &imported.diagnostics {
+            out.push_str(&renderer.render(d, &imported.sources));
+        }
+        let rows: usize = imported.stages.iter().map(Vec::len).sum();
+        let _ = writeln!(out, "-- {} diagnostic(s), {rows} row(s) imported", imported.diagnostics.len());
+        return (out, imported.diagnostics.iter().map(|d| d.code).collect());
+    }
+    let report =
+        if range == "04" { compile(&[case], &options, &Target::builtin()).report } else { check(&[case], &options) };
     let mut out = String::new();
     for d in &report.diagnostics {
         out.push_str(&renderer.render(d, &report.sources));

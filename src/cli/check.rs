@@ -1,4 +1,4 @@
-//! `drape check PATH...`: the front-end checks, with human, JSON or GitHub output.
+//! `drape check PATH...`: the front-end and kinematic checks, with human, JSON or GitHub output.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -24,6 +24,9 @@ pub struct CheckArgs {
     /// Also list the strategies that passed, with the first line of their docs (human format).
     #[arg(long)]
     pub list: bool,
+    /// Skip the kinematic checks (reachability, collisions, envelopes, timing): front end only.
+    #[arg(long)]
+    pub no_kinematics: bool,
 }
 
 /// Runs `drape check`.
@@ -38,7 +41,15 @@ pub fn run(args: CheckArgs, format: Format) -> Exit {
             }
         }
     }
-    let report = check(&args.paths, &options);
+    let report = if args.no_kinematics {
+        check(&args.paths, &options)
+    } else {
+        let target = match super::compile::target_for(args.workcell.as_deref(), &args.paths) {
+            Ok(t) => t,
+            Err(e) => return e,
+        };
+        drape_compiler::compile(&args.paths, &options, &target).report
+    };
     let mut stdout = std::io::stdout().lock();
     // A closed stdout (`drape check | head`) is not an error worth a panic.
     let _ = match format {

@@ -4,11 +4,15 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+mod check;
+mod compile;
+mod explain;
+mod export;
+mod fmt;
+mod import;
+mod render;
 mod robot;
 mod sim;
-mod check;
-mod explain;
-mod fmt;
 
 /// How results and diagnostics are printed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -62,6 +66,14 @@ enum Command {
     Fmt(fmt::FmtArgs),
     /// Explain a diagnostic code: what, why, an example, the fix.
     Explain(explain::ExplainArgs),
+    /// Compile strategies to reachability-checked plans (one `<shape>-<n>.plan.ron` each).
+    Compile(compile::CompileArgs),
+    /// Import the thesis authors' CSV strategies (`thesis-csv`) as a strategy file.
+    Import(import::ImportArgs),
+    /// Export a plan as the thesis's 16-parameter CSV (`csv`).
+    Export(export::ExportArgs),
+    /// Draw a plan (top and side view) as SVG.
+    Render(render::RenderArgs),
 }
 
 /// Parses the command line and runs the subcommand.
@@ -79,6 +91,10 @@ pub fn main() -> ExitCode {
         Command::Check(args) => check::run(args, cli.format),
         Command::Fmt(args) => fmt::run(args, cli.format),
         Command::Explain(args) => explain::run(args, cli.format),
+        Command::Compile(args) => compile::run(args, cli.format),
+        Command::Import(args) => import::run(args, cli.format),
+        Command::Export(args) => export::run(args, cli.format),
+        Command::Render(args) => render::run(args, cli.format),
     };
     exit.into()
 }

@@ -506,6 +506,10 @@ impl<'a> Lowerer<'a> {
 
     /// Collision checks of the joint-space interpolation between two configurations.
     fn check_between(&mut self, a: &PerArm<Joints>, b: &PerArm<Joints>, moving: &[Arm], at: &str) -> bool {
+        // Leaving a configuration that already collides (reported there) is its consequence.
+        if self.collides(a) {
+            return true;
+        }
         let d = max_delta(&a.left, &b.left).0.max(max_delta(&a.right, &b.right).0);
         let n = (d / self.opts.collision_step).ceil() as usize;
         for k in 1..n {

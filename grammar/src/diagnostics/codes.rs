@@ -550,6 +550,36 @@ codes! {
         example: "move left to (1.1 m, 30 cm, 30 cm)",
         fix: "Keep targets a little closer to the shoulder.",
     },
+    // ------------------------------------------------------------------ E05xx thesis CSV, plan files
+    /// A designing-stage CSV that cannot be read as the authors' format.
+    MalformedThesisCsv = ("E0501", "malformed-thesis-csv", Error) {
+        summary: "a thesis CSV file is not in the authors' 16-parameter format",
+        what: "`drape import thesis-csv` reads `designing_stage_N.csv` files with the header `step, \
+               r_position_x..z, r_orientation_x..w, l_position_x..z, l_orientation_x..w, direction, \
+               gripper`: 17 fields a row, finite numbers, direction `left`, `right` or `both`.",
+        why: "A row that cannot be read would silently drop a motion of the strategy.",
+        example: "1,0.55,0.01,0.40,1,0,0,0,0.75,0.60,0.05,1,0,0,0,right    # 16 fields, no gripper",
+        fix: "Repair the row named in the message (the authors' files have exactly this layout).",
+    },
+    /// A gripper code the importer does not know.
+    UnknownGripperCode = ("E0502", "unknown-gripper-code", Error) {
+        summary: "an unknown gripper code in a thesis CSV",
+        what: "The gripper column holds `open` (no command) or `w_` followed by arm/command pairs: `r` or \
+               `l`, then `c` (close) or `o` (open), e.g. `w_r_c`, `w_r_o_l_c`, `w_r_o_l_o`.",
+        why: "Guessing a gripper command could drop the garment or miss a grasp.",
+        example: "...,left,w_r_open",
+        fix: "Write the command in the authors' code: `w_r_o` opens the right gripper.",
+    },
+    /// A quaternion that is not unit length in a thesis CSV.
+    NonUnitQuaternion = ("W0501", "non-unit-quaternion", Warning) {
+        summary: "a thesis CSV quaternion is not unit length; it is normalised",
+        what: "A row's orientation x, y, z, w has a length off 1 by more than 0.001 (the authors' files \
+               have some, such as `0.5, 0, 0, 0.5`); the imported strategy uses it normalised.",
+        why: "A non-unit quaternion is not a rotation: MoveIt normalised it silently, so the gripper may \
+              not have been turned as the numbers suggest.",
+        example: "1,...,0.5,0,0,0.5,left,open",
+        fix: "Check the orientation the row means, and write it as a unit quaternion.",
+    },
 }
 
 #[cfg(test)]
