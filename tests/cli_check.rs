@@ -111,7 +111,7 @@ fn usage_and_io_errors_exit_two() {
 
 #[test]
 fn require_complete_lists_the_missing_pairs() {
-    let o = drape(&["check", "--require-complete", "--format", "json", "strategies"], &repo());
+    let o = drape(&["check", "--no-kinematics", "--require-complete", "--format", "json", "strategies"], &repo());
     assert_eq!(code(&o), 1);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let d = &v["diagnostics"][0];

@@ -9,12 +9,28 @@
 //! were compiled from, so a plan compiled against another strategy text, robot or workcell is
 //! refused as stale rather than executed.
 //!
+//! ## Frames and timing
+//!
+//! Every [`ArmPoint::pose`] is the **gripper frame** in `base`: Baxter's `<side>_hand` frame moved
+//! [`Header::tool_offset`] along its z axis, axes unchanged. So tool z points out between the
+//! fingers (the approach direction) and the fingers close along tool y (the description's
+//! `*_gripper_l_finger` / `*_r_finger` sit at +-2.6 cm on the hand's y axis): the simulator's
+//! convention. Positions are the designed targets (the Cartesian line's point for straight
+//! segments); orientations are the designed quaternion, or the one IK chose about a free approach
+//! axis; forward kinematics of `joints` gives both within 0.1 mm and 0.1 degree.
+//!
+//! [`Step::duration`] is the sum of its trajectories' durations, [`Timing::gripper_time`] per
+//! gripper command and its waits; fine-tune measurements take no planned time.
+//!
 //! ## Fine-tune slots
 //!
 //! A grasp with `fine_tune` owns a [`FineTuneSlot`]. The trajectories of that grasp (pre-grasp,
 //! approach, retreat) carry `fine_tune_slot: Some(id)`: their Cartesian waypoints are the
 //! *designed* ones, and at run time every waypoint position is shifted by the measured
-//! correction `c` and re-solved by IK seeded from the nearest [`EnvelopeSample`]. The compiler
+//! correction `c` and re-solved by IK seeded from the nearest [`EnvelopeSample`] — except the very
+//! first waypoint of the first tagged trajectory, which is where the arm already is when the grasp
+//! begins and is not shifted (the free-space motion goes from there to the shifted pre-grasp). The
+//! compiler
 //! verified a grid of corrections covering the whole envelope (at `resolution`), including the
 //! joint-space transition from each shifted final waypoint into the next untagged trajectory, so
 //! any `c` inside the envelope is safe without re-planning and any `c` outside it is refused.

@@ -25,9 +25,11 @@
 //!
 //! Rows become statements: the arm(s) of `direction` go to their pose (`move`, or `grasp` when
 //! the row's code closes that gripper), followed by `release` for the grippers it opens. The idle
-//! arm's recorded pose is a measurement of an arm standing still and jitters by up to a
-//! millimetre between rows: such jitter is dropped (and counted in the header comment); an idle
-//! arm that really moved (more than 1 mm or 1 degree) moves too, with a comment. Quaternions are
+//! arm's recorded pose is a measurement of an arm standing still and jitters by a few millimetres
+//! between rows (the garment swings on it): such jitter is dropped (and counted in the header
+//! comment); an idle arm that really moved (more than 5 mm or 2 degrees) moves too, with a
+//! comment. So import then export gives back every moving arm's pose within 1e-6 and every idle
+//! arm's within that jitter. Quaternions are
 //! normalised (`W0501` when their length is off by more than 0.001).
 //!
 //! ## Export
@@ -351,9 +353,11 @@ pub fn import_dir(dir: &Path, shape: Shape, configuration: Configuration) -> Res
     Ok(Imported { text, sources, diagnostics, stages })
 }
 
-/// Largest idle-arm change still taken as recorded jitter: metres, and radians.
-const JITTER_M: f64 = 1e-3;
-const JITTER_RAD: f64 = 1f64.to_radians();
+/// Largest idle-arm change still taken as recorded jitter: metres, and radians (the authors'
+/// holding arm drifts by up to 3 mm between rows as the garment swings).
+pub const JITTER_M: f64 = 5e-3;
+/// See [`JITTER_M`].
+pub const JITTER_RAD: f64 = 2f64.to_radians();
 
 fn number(v: f64, decimals: usize) -> String {
     let s = format!("{v:.decimals$}");

@@ -148,6 +148,9 @@ pub struct Compiled {
 pub struct Lowered {
     /// The plan; `None` when a diagnostic of this strategy is an error.
     pub plan: Option<Plan>,
+    /// The plan as lowered whatever the errors (best-effort joints where IK failed): for
+    /// inspection, rendering and CSV export of strategies that do not check, never to execute.
+    pub draft: Plan,
     /// The back end's diagnostics of this strategy.
     pub diagnostics: Vec<Diagnostic>,
     /// Where the time went.
@@ -222,8 +225,9 @@ pub fn check_plan_fresh(plan: &Plan, target: &Target) -> Result<(), plan::Stale>
 /// Lowers one checked strategy of `report` against `target`.
 pub fn lower_strategy(strategy: &CheckedStrategy, report: &Report, target: &Target, opts: &BackendOptions) -> Lowered {
     let mut l = Lowerer::new(strategy, report, target, opts);
-    let plan = l.run();
-    Lowered { plan: if l.failed { None } else { Some(plan) }, diagnostics: l.diags, stats: l.stats }
+    let draft = l.run();
+    let plan = if l.failed { None } else { Some(draft.clone()) };
+    Lowered { plan, draft, diagnostics: l.diags, stats: l.stats }
 }
 
 // ------------------------------------------------------------------------------ lowering machinery

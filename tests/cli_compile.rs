@@ -1,0 +1,111 @@
+//! `drape compile`, `drape export csv`, `drape render`, `drape import thesis-csv` and the
+//! kinematic part of `drape check`, end to end.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn drape(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_drape"))
+        .args(args)
+        .current_dir(dir)
+        .env("NO_COLOR", "1")
+        .output()
+        .expect("drape runs")
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).to_path_buf()
+}
+
+fn code(o: &Output) -> i32 {
+    o.status.code().expect("exited, not killed by a signal")
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+#[test]
+fn compile_export_render_the_library() {
+    let out = tempfile::tempdir().unwrap();
+    let dir = out.path().to_str().unwrap();
+    let o = drape(&["compile", "strategies", "-o", dir], &repo());
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let t = text(&o);
+    assert!(t.contains("towel-3.plan.ron") && t.contains("% of the thesis's 192.6 s"), "{t}");
+    let plan = out.path().join("towel-3.plan.ron");
+    assert!(plan.is_file());
+    let csv = out.path().join("towel-3.csv");
+    let o = drape(&["export", "csv", plan.to_str().unwrap(), "-o", csv.to_str().unwrap()], &repo());
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let body = std::fs::read_to_string(&csv).unwrap();
+    assert!(body.starts_with("step,r_position_x"));
+    assert!(body.contains(",w_l_c") && body.contains(",w_r_o_l_o"), "{body}");
+    let svg = out.path().join("towel-3.svg");
+    let o = drape(&["render", plan.to_str().unwrap(), "-o", svg.to_str().unwrap()], &repo());
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let pic = std::fs::read_to_string(&svg).unwrap();
+    assert!(pic.starts_with("<svg") && pic.contains("polyline") && pic.contains("towel/3"));
+    // A corrupt plan is refused with a clear message, not a panic.
+    std::fs::write(&plan, "(schema: 1, header: (").unwrap();
+    let o = drape(&["render", plan.to_str().unwrap(), "-o", svg.to_str().unwrap()], &repo());
+    assert_eq!(code(&o), 2);
+    assert!(text(&o).contains("corrupt") && text(&o).contains("recompile"), "{}", text(&o));
+}
+
+#[test]
+fn check_runs_the_kinematic_checks_unless_told_not_to() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("far.drape");
+    std::fs::write(
+        &f,
+        "home left = (75 cm, 60 cm, 5 cm) pointing down
+strategy towel/3 {
+    start right holds at (55 cm, 1 cm, 40 cm) pointing down
+    grasp left at (1.6 m, 20 cm, 0) pointing down
+    release right
+    move left to (60 cm, 20 cm, -21 cm)
+    release left
+}
+",
+    )
+    .unwrap();
+    let o = drape(&["check", f.to_str().unwrap()], dir.path());
+    assert_eq!(code(&o), 1, "{}", text(&o));
+    assert!(text(&o).contains("E0401") && text(&o).contains("439.4 mm"), "{}", text(&o));
+    let o = drape(&["check", "--no-kinematics", f.to_str().unwrap()], dir.path());
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let o = drape(&["compile", f.to_str().unwrap(), "-o", dir.path().join("plans").to_str().unwrap()], dir.path());
+    assert_eq!(code(&o), 1);
+    assert!(!dir.path().join("plans/towel-3.plan.ron").exists(), "no plan for a strategy with errors");
+}
+
+#[test]
+fn import_the_authors_towel() {
+    let shared = std::env::var_os("DRAPE_SHARED").map(PathBuf::from).unwrap_or_else(|| repo().join("../shared"));
+    let towel = shared.join("thesis-data/strategies/towel");
+    if !towel.is_dir() {
+        println!("skipped: ../shared not found");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("towel-1.drape");
+    let args = ["import", "thesis-csv", towel.to_str().unwrap(), "--shape", "towel", "--configuration", "1", "-o"];
+    let o = drape(&[&args[..], &[out.to_str().unwrap()]].concat(), &repo());
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    assert!(text(&o).contains("W0501"), "the authors' quaternions are normalised with a warning");
+    let strategy = std::fs::read_to_string(&out).unwrap();
+    assert!(strategy.contains("strategy towel/1") && strategy.contains("grasp left at"), "{strategy}");
+    let o = drape(&["check", "--no-kinematics", out.to_str().unwrap()], &repo());
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let o = drape(
+        &["import", "thesis-csv", dir.path().to_str().unwrap(), "--shape", "towel", "--configuration", "1", "-o", "x"],
+        &repo(),
+    );
+    assert_eq!(code(&o), 2, "a folder without stage files");
+    let o = drape(
+        &[&args[..2], &[towel.to_str().unwrap(), "--shape", "scarf", "--configuration", "1", "-o", "x"]].concat(),
+        &repo(),
+    );
+    assert_eq!(code(&o), 2);
+}
