@@ -27,7 +27,7 @@
 //! the row's code closes that gripper), followed by `release` for the grippers it opens. The idle
 //! arm's recorded pose is a measurement of an arm standing still and jitters by a few millimetres
 //! between rows (the garment swings on it): such jitter is dropped (and counted in the header
-//! comment); an idle arm that really moved (more than 5 mm or 2 degrees) moves too, with a
+//! comment); an idle arm that really moved (more than 5 mm or 5 degrees) moves too, with a
 //! comment. So import then export gives back every moving arm's pose within 1e-6 and every idle
 //! arm's within that jitter. Quaternions are
 //! normalised (`W0501` when their length is off by more than 0.001).
@@ -357,7 +357,7 @@ pub fn import_dir(dir: &Path, shape: Shape, configuration: Configuration) -> Res
 /// holding arm drifts by up to 3 mm between rows as the garment swings).
 pub const JITTER_M: f64 = 5e-3;
 /// See [`JITTER_M`].
-pub const JITTER_RAD: f64 = 2f64.to_radians();
+pub const JITTER_RAD: f64 = 5f64.to_radians();
 
 fn number(v: f64, decimals: usize) -> String {
     let s = format!("{v:.decimals$}");

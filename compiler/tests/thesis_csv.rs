@@ -69,7 +69,30 @@ fn the_authors_strategies_import_check_and_round_trip() {
         if report.strategies.is_empty() {
             assert_eq!(shape, Shape::Tshirt, "only the t-shirt fails the front end");
             assert!(report.diagnostics.iter().any(|d| d.code == Code::GarmentDropped));
+            // What the kinematic checks say about the rest of it: the same strategy with the
+            // last row (the release, 8.6 and 9.3 cm above the top) lowered to 2 cm above it.
+            let top = Target::builtin().workcell.table.top_z() + 0.02;
+            let last = authors.last().unwrap();
+            let mut lowered = imported.text.clone();
+            for arm in Arm::BOTH {
+                let z = last.pose(arm).position[2];
+                let written = format!("{} cm)", format!("{:.8}", z * 100.0).trim_end_matches('0'));
+                assert!(lowered.contains(&written), "{written}");
+                lowered = lowered.replace(&written, &format!("{:.8} cm)", top * 100.0));
+            }
+            let (draft, found) = lower(&lowered, &id);
+            for (code, m) in &found {
+                println!("{} (t-shirt, release lowered): {m}", code.id());
+            }
+            println!("estimated duration {:.1} s", draft.header.duration);
+            // The lead's finding: the rows that lay the gripper horizontal at z = -0.22 put the
+            // wrist into the table.
+            assert!(found.iter().any(|(c, m)| *c == Code::Collision && m.contains("table")), "{found:?}");
             continue;
+        }
+        if shape == Shape::Towel {
+            let (_, found) = lower(&imported.text, &id);
+            assert!(found.iter().any(|(c, m)| *c == Code::Collision && m.contains("table")), "{found:?}");
         }
         let (draft, found) = lower(&imported.text, &id);
         for (code, m) in &found {

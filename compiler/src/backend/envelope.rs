@@ -96,7 +96,14 @@ impl Lowerer<'_> {
             let Some(first) = waypoints.first() else { break };
             joints.push(first.1);
             let mut prev = first.1;
+            let mut prev_p = first.0;
             for (k, (p, designed, what)) in waypoints.iter().enumerate().skip(1) {
+                // One trajectory ends where the next begins: the same point, solved and checked once.
+                if *p == prev_p && k > 1 {
+                    joints.push(prev);
+                    continue;
+                }
+                prev_p = *p;
                 let target = ik_target(add_scaled(*p, *c, 1.0), o);
                 // Seeded as the runtime will seed it: from the designed path, then from the
                 // previous shifted waypoint.
@@ -138,7 +145,7 @@ impl Lowerer<'_> {
                 // The free-space motion into the shifted pre-grasp.
                 if k == 1 {
                     let d = (0..7).map(|i| (q[i] - first.1[i]).abs()).fold(0.0, f64::max);
-                    let n = (d / self.opts.collision_step).ceil() as usize;
+                    let n = (d / self.opts.envelope_motion_step).ceil() as usize;
                     for s in 1..n {
                         let mid = pair(lerp_q(&first.1, &q, s as f64 / n as f64));
                         if model.in_collision(&mid.left, &mid.right) {
@@ -201,8 +208,9 @@ impl Lowerer<'_> {
             let d = (0..7)
                 .map(|i| (a.left[i] - next.left[i]).abs().max((a.right[i] - next.right[i]).abs()))
                 .fold(0.0, f64::max);
-            let n = ((d / self.opts.collision_step).ceil() as usize).max(1);
-            let hit = (1..=n).any(|s| {
+            let n = ((d / self.opts.envelope_motion_step).ceil() as usize).max(1);
+            // The end, the next trajectory's designed waypoint, is checked with it.
+            let hit = (1..n).any(|s| {
                 let u = s as f64 / n as f64;
                 let q = PerArm { left: lerp_q(&a.left, &next.left, u), right: lerp_q(&a.right, &next.right, u) };
                 model.in_collision(&q.left, &q.right)

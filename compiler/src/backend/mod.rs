@@ -67,6 +67,10 @@ pub struct BackendOptions {
     pub max_cartesian_step: f64,
     /// Joint-space step of the collision checks between waypoints, radians.
     pub collision_step: f64,
+    /// Joint-space step of the collision checks of the free-space motions into and out of each
+    /// shifted fine-tune sample, radians (coarse-to-fine: the designed motion, which these stay
+    /// within a few centimetres of, is checked every `collision_step`).
+    pub envelope_motion_step: f64,
     /// A joint change larger than this between close waypoints of a line is a flip, radians.
     pub flip_threshold: f64,
     /// How high above the table top a sliding gripper must stay, metres.
@@ -91,6 +95,7 @@ impl Default for BackendOptions {
             path_tolerance: 0.001,
             max_cartesian_step: 0.05,
             collision_step: 0.05,
+            envelope_motion_step: 0.2,
             flip_threshold: 0.5,
             table_clearance: 0.01,
             envelope_resolution: None,
@@ -299,6 +304,8 @@ struct Lowerer<'a> {
     pending: Option<Pending>,
     /// The line being sampled already has an error.
     line_broken: bool,
+    /// The garment's max_stretch while both arms hold it through the current step.
+    stretch_limit: Option<f64>,
 }
 
 impl<'a> Lowerer<'a> {
@@ -317,6 +324,7 @@ impl<'a> Lowerer<'a> {
             slots: Vec::new(),
             pending: None,
             line_broken: false,
+            stretch_limit: None,
         }
     }
 
@@ -452,6 +460,24 @@ impl<'a> Lowerer<'a> {
             ok = false;
         }
         let d = self.clearance(q);
+        // The garment's limit holds along the whole motion, not only at the designed poses the
+        // front end checks (E0310): joint-space motions bow out between them.
+        if let Some(limit) = self.stretch_limit
+            && d > limit + 1e-3
+        {
+            self.report(
+                Code::OverStretch,
+                None,
+                format!(
+                    "the grippers come {:.1} cm apart {at}, more than the garment's max_stretch of {:.0} cm",
+                    d * 100.0,
+                    limit * 100.0
+                ),
+                "pulls the garment too far apart on the way",
+                "keep the grippers closer, or add a waypoint (`via`) that keeps them together",
+            );
+            ok = false;
+        }
         if d < self.opts.gripper_clearance {
             self.report(
                 Code::GrippersTooClose,
@@ -817,9 +843,14 @@ impl<'a> Lowerer<'a> {
         };
         let mut steps = Vec::new();
         let mut time = 0.0;
+        let mut holding = PerArm { left: s.start.holder == Arm::Left, right: s.start.holder == Arm::Right };
+        let max_stretch = s.garment.as_ref().and_then(|g| g.max_stretch);
         for (index, step) in s.steps.iter().enumerate() {
             self.src = (step.source, step.called_from.clone());
             self.reported.clear();
+            let both_after = step.after.left.holding && step.after.right.holding;
+            self.stretch_limit = max_stretch.filter(|_| holding.left && holding.right && both_after);
+            holding = PerArm { left: step.after.left.holding, right: step.after.right.holding };
             let (kind, actions) = self.step(index, step);
             let duration: f64 = actions
                 .iter()
