@@ -60,7 +60,7 @@ enum Command {
     Robot(robot::RobotArgs),
     /// The garment simulator: segments, hanging atlas, scenes, datasets, flattening.
     Sim(sim::SimArgs),
-    /// Check strategy files: names, units, types, gripper state, library rules.
+    /// Check strategy files: names, units, types, gripper state, library rules, and reachability on Baxter.
     Check(check::CheckArgs),
     /// Format strategy files in the canonical layout.
     Fmt(fmt::FmtArgs),
