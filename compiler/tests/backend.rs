@@ -155,3 +155,44 @@ fn stale_and_corrupt_plans_are_reported() {
     assert!(matches!(err, plan::PlanError::Corrupt { .. }), "{err}");
     assert!(err.to_string().contains("recompile"));
 }
+
+/// The time parameterisation keeps every joint under its scaled velocity limit, and straight
+/// lines under their Cartesian speed, between every pair of waypoints.
+#[test]
+fn plans_respect_the_velocity_limits() {
+    let c = compiled();
+    let target = Target::builtin();
+    for plan in &c.plans {
+        let scale = plan.header.timing.velocity_scale;
+        let mut total = 0.0;
+        for step in &plan.steps {
+            assert!((step.start_time - total).abs() < 1e-9, "steps follow each other");
+            total += step.duration;
+        }
+        assert!((plan.header.duration - total).abs() < 1e-9);
+        for (step, t) in plan.trajectories() {
+            for w in t.points.windows(2) {
+                let dt = w[1].time - w[0].time;
+                for arm in Arm::BOTH {
+                    let (Some(a), Some(b)) = (w[0].arm(arm), w[1].arm(arm)) else { continue };
+                    let limits = target.robot.arm(arm).velocity_limits();
+                    for j in 0..7 {
+                        let dq = (b.joints[j] - a.joints[j]).abs();
+                        // An average over the segment never exceeds the peak, which is bounded.
+                        assert!(
+                            dq <= limits[j] * scale * dt + 1e-9,
+                            "{} `{}`: {arm} joint {j} moves {dq} rad in {dt} s",
+                            plan.header.strategy,
+                            step.label
+                        );
+                    }
+                    if t.motion == plan::Motion::Cartesian {
+                        let d = (Vector3::from(b.pose.position) - Vector3::from(a.pose.position)).norm();
+                        // The examples' lines run at 10 cm/s (the default) or slower.
+                        assert!(d <= 0.1 * dt + 1e-9, "{} `{}`: {d} m in {dt} s", plan.header.strategy, step.label);
+                    }
+                }
+            }
+        }
+    }
+}
