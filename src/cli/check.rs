@@ -48,7 +48,11 @@ pub fn run(args: CheckArgs, format: Format) -> Exit {
             Ok(t) => t,
             Err(e) => return e,
         };
-        drape_compiler::compile(&args.paths, &options, &target).report
+        let mut c = drape_compiler::compile(&args.paths, &options, &target);
+        // A strategy passes when it also passes the kinematic checks (it has a plan).
+        let planned: Vec<_> = c.plans.iter().map(|p| p.header.strategy).collect();
+        c.report.strategies.retain(|s| planned.contains(&s.id));
+        c.report
     };
     let mut stdout = std::io::stdout().lock();
     // A closed stdout (`drape check | head`) is not an error worth a panic.
