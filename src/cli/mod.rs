@@ -4,11 +4,15 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+mod check;
+mod compile;
+mod explain;
+mod export;
+mod fmt;
+mod import;
+mod render;
 mod robot;
 mod sim;
-mod check;
-mod explain;
-mod fmt;
 mod perception;
 
 /// How results and diagnostics are printed.
@@ -57,7 +61,7 @@ enum Command {
     Robot(robot::RobotArgs),
     /// The garment simulator: segments, hanging atlas, scenes, datasets, flattening.
     Sim(sim::SimArgs),
-    /// Check strategy files: names, units, types, gripper state, library rules.
+    /// Check strategy files: names, units, types, gripper state, library rules, and reachability on Baxter.
     Check(check::CheckArgs),
     /// Format strategy files in the canonical layout.
     Fmt(fmt::FmtArgs),
@@ -65,6 +69,14 @@ enum Command {
     Explain(explain::ExplainArgs),
     /// GarNet and KCNet: GSM decision rule, preprocessing, training, evaluation.
     Perception(perception::PerceptionArgs),
+    /// Compile strategies to reachability-checked plans (one `<shape>-<n>.plan.ron` each).
+    Compile(compile::CompileArgs),
+    /// Import the thesis authors' CSV strategies (`thesis-csv`) as a strategy file.
+    Import(import::ImportArgs),
+    /// Export a plan as the thesis's 16-parameter CSV (`csv`).
+    Export(export::ExportArgs),
+    /// Draw a plan (top and side view) as SVG.
+    Render(render::RenderArgs),
 }
 
 /// Parses the command line and runs the subcommand.
@@ -83,6 +95,10 @@ pub fn main() -> ExitCode {
         Command::Fmt(args) => fmt::run(args, cli.format),
         Command::Explain(args) => explain::run(args, cli.format),
         Command::Perception(args) => perception::run(args, cli.format),
+        Command::Compile(args) => compile::run(args, cli.format),
+        Command::Import(args) => import::run(args, cli.format),
+        Command::Export(args) => export::run(args, cli.format),
+        Command::Render(args) => render::run(args, cli.format),
     };
     exit.into()
 }
