@@ -149,4 +149,11 @@ pub trait RobotBackend {
 
     /// Stops all motion and holds the current position (called on every failure).
     fn hold(&mut self) -> Result<(), BackendError>;
+
+    /// Whether [`RobotBackend::gripper`] reports what the fingers really caught (a robot or a
+    /// simulator); `false` for a backend that only records commands (CSV), whose grasps the
+    /// executor then cannot check.
+    fn verifies_grasps(&self) -> bool {
+        true
+    }
 }

@@ -2,7 +2,19 @@
 #![warn(missing_docs)]
 
 pub mod backend;
+pub mod binding;
+pub mod executor;
+pub mod finetune;
+pub mod library;
+pub mod perception;
 #[cfg(feature = "ros")]
 pub mod ros;
+pub mod run;
+pub mod sim;
+pub mod trace;
 
 pub use backend::{BackendError, DepthFrame, GripperState, RobotBackend, RobotState, Tolerances};
+pub use binding::{Binding, Gates, Refusal, bind};
+pub use executor::{Execution, Executor, ExecutorOptions, FineTuneMode, Outcome};
+pub use library::{Fingerprint, Library, LoadReport};
+pub use trace::{Record, TraceWriter, read_trace};

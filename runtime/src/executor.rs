@@ -1,0 +1,444 @@
+//! The executor: steps through a plan on a [`RobotBackend`], checks what the robot did after
+//! every command, and on any failure holds position and stops.
+//!
+//! Safety is structural: the only thing the executor sends is an [`Approved`] trajectory, and an
+//! [`Approved`] can only be made here from a trajectory of the plan being run, from the
+//! fine-tune code's shift of a slot's trajectories inside its verified envelope, or as a hold at
+//! the last target sent. There is no way to hand the executor an arbitrary target.
+
+use std::collections::HashMap;
+
+use drape_compiler::plan::{Action, GripperCommand, Motion, PerArm, Plan, Trajectory, Waypoint};
+use drape_core::Arm;
+use drape_robot::{CameraRole, Robot, Workcell};
+use serde::{Deserialize, Serialize};
+
+use crate::backend::{BackendError, RobotBackend, RobotState, Tolerances};
+use crate::finetune::{self, Correction, FineTuneOptions};
+use crate::trace::{Record, TraceWriter};
+
+/// Where an approved trajectory came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Origin {
+    /// Taken unchanged from the plan.
+    Plan,
+    /// A slot's trajectory shifted inside its verified envelope.
+    FineTune,
+    /// Standing still at the last target sent (a plan `wait`).
+    Hold,
+}
+
+/// A trajectory the executor may send. Constructed only in this crate (see the module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Approved {
+    trajectory: Trajectory,
+    origin: Origin,
+}
+
+impl Approved {
+    /// The trajectory.
+    pub fn trajectory(&self) -> &Trajectory {
+        &self.trajectory
+    }
+
+    /// Where it came from.
+    pub fn origin(&self) -> Origin {
+        self.origin
+    }
+}
+
+/// How fine-tune slots are handled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FineTuneMode {
+    /// Measure the garment and correct (the default).
+    Measure,
+    /// Grasp at the designed points (a backend without a camera, e.g. CSV); traced as a note.
+    Designed,
+}
+
+/// Executor settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ExecutorOptions {
+    /// Tracking tolerances and timeouts.
+    pub tolerances: Tolerances,
+    /// Largest joint distance between the robot and a trajectory's first waypoint, radians.
+    pub start_tolerance: f64,
+    /// Fine-tune point selection and IK checks.
+    pub fine_tune: FineTuneOptions,
+    /// Measure or use the designed points.
+    pub fine_tune_mode: FineTuneMode,
+    /// The camera fine-tuning looks through.
+    pub camera: CameraRole,
+}
+
+impl Default for ExecutorOptions {
+    fn default() -> ExecutorOptions {
+        ExecutorOptions {
+            tolerances: Tolerances::default(),
+            start_tolerance: 0.05,
+            fine_tune: FineTuneOptions::default(),
+            fine_tune_mode: FineTuneMode::Measure,
+            camera: CameraRole::Configuration,
+        }
+    }
+}
+
+/// How an execution ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "outcome", rename_all = "snake_case")]
+pub enum Outcome {
+    /// Every step done.
+    Completed,
+    /// Stopped, robot holding.
+    Aborted {
+        /// The step, if the failure was in one.
+        step: Option<usize>,
+        /// What happened and what to do.
+        reason: String,
+    },
+}
+
+impl Outcome {
+    /// `completed` or `aborted`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Outcome::Completed => "completed",
+            Outcome::Aborted { .. } => "aborted",
+        }
+    }
+}
+
+/// What an execution did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Execution {
+    /// The end.
+    pub outcome: Outcome,
+    /// Steps completed.
+    pub steps_completed: usize,
+    /// Trajectories sent.
+    pub trajectories_sent: usize,
+    /// Gripper commands sent.
+    pub gripper_commands: usize,
+    /// Corrections applied.
+    pub corrections: Vec<Correction>,
+    /// Backend clock from the first to the last state read, seconds (simulated time on `sim`).
+    pub robot_time: f64,
+}
+
+enum Stop {
+    Fail(String),
+}
+
+impl From<BackendError> for Stop {
+    fn from(e: BackendError) -> Stop {
+        Stop::Fail(e.to_string())
+    }
+}
+
+impl From<crate::trace::TraceError> for Stop {
+    fn from(e: crate::trace::TraceError) -> Stop {
+        Stop::Fail(format!("the run trace cannot be written ({e}); stopped rather than run untraced"))
+    }
+}
+
+fn max_error(a: &[f64; 7], b: &[f64; 7]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+}
+
+/// Runs `plan` on `backend`.
+pub struct Executor<'a> {
+    plan: &'a Plan,
+    robot: &'a Robot,
+    workcell: &'a Workcell,
+    opts: ExecutorOptions,
+    corrected: HashMap<(usize, usize), Approved>,
+    last_target: PerArm<[f64; 7]>,
+    report: Execution,
+    first_time: Option<f64>,
+    last_time: f64,
+}
+
+impl<'a> Executor<'a> {
+    /// An executor for `plan` (compiled for `robot` in `workcell`).
+    pub fn new(plan: &'a Plan, robot: &'a Robot, workcell: &'a Workcell, opts: ExecutorOptions) -> Executor<'a> {
+        Executor {
+            plan,
+            robot,
+            workcell,
+            opts,
+            corrected: HashMap::new(),
+            last_target: plan.start.joints,
+            report: Execution {
+                outcome: Outcome::Completed,
+                steps_completed: 0,
+                trajectories_sent: 0,
+                gripper_commands: 0,
+                corrections: Vec::new(),
+                robot_time: 0.0,
+            },
+            first_time: None,
+            last_time: 0.0,
+        }
+    }
+
+    /// Executes the whole plan, tracing every command and state; on a failure the backend holds
+    /// and the outcome says why. A trace that cannot be written also stops the run.
+    pub fn run(mut self, backend: &mut dyn RobotBackend, trace: &mut TraceWriter) -> Execution {
+        let mut at_step = None;
+        let result = self.run_inner(backend, trace, &mut at_step);
+        if let Err(Stop::Fail(reason)) = result {
+            let hold = backend.hold();
+            let reason = match hold {
+                Ok(()) => reason,
+                Err(e) => format!("{reason}; holding position also failed: {e}"),
+            };
+            self.report.outcome = Outcome::Aborted { step: at_step, reason };
+        }
+        self.report.robot_time = self.last_time - self.first_time.unwrap_or(self.last_time);
+        self.report
+    }
+
+    fn observe(&mut self, state: &RobotState) {
+        self.first_time.get_or_insert(state.time);
+        self.last_time = state.time;
+    }
+
+    fn run_inner(
+        &mut self,
+        backend: &mut dyn RobotBackend,
+        trace: &mut TraceWriter,
+        at_step: &mut Option<usize>,
+    ) -> Result<(), Stop> {
+        let state = backend.state()?;
+        self.observe(&state);
+        for arm in Arm::BOTH {
+            let e = max_error(state.joints.get(arm), self.plan.start.joints.get(arm));
+            if e > self.opts.start_tolerance {
+                return Err(Stop::Fail(format!(
+                    "the robot is not at the plan's start: the {arm} arm is {e:.3} rad from it (limit {:.3}); move it there first",
+                    self.opts.start_tolerance
+                )));
+            }
+        }
+        let holding = self.plan.start.holding;
+        if backend.verifies_grasps() && !state.grippers.get(holding).gripping {
+            return Err(Stop::Fail(format!(
+                "the plan starts with the {holding} gripper holding the garment, but it holds nothing"
+            )));
+        }
+        trace.write(Record::Observed { step: 0, state, max_joint_error: 0.0 })?;
+        for (s, step) in self.plan.steps.iter().enumerate() {
+            *at_step = Some(s);
+            trace.write(Record::Step { index: s, label: step.label.clone(), line: step.span.line })?;
+            for (a, action) in step.actions.iter().enumerate() {
+                match action {
+                    Action::Move(t) => {
+                        let approved = match t.fine_tune_slot {
+                            None => Approved { trajectory: t.clone(), origin: Origin::Plan },
+                            Some(slot) => self.corrected.get(&(s, a)).cloned().ok_or_else(|| {
+                                Stop::Fail(format!(
+                                    "step {s} moves to a fine-tune grasp of slot {slot} before the slot was measured; the plan is inconsistent, recompile it"
+                                ))
+                            })?,
+                        };
+                        self.send(backend, trace, s, &approved)?;
+                    }
+                    Action::Gripper { arm, command } => self.gripper(backend, trace, s, *arm, *command)?,
+                    Action::Wait { duration } => {
+                        let hold = self.hold_for(*duration);
+                        self.send(backend, trace, s, &hold)?;
+                    }
+                    Action::FineTune { slot } => self.fine_tune(backend, trace, s, *slot)?,
+                }
+            }
+            self.report.steps_completed += 1;
+        }
+        *at_step = None;
+        Ok(())
+    }
+
+    /// Standing still at the last targets sent, for `duration`.
+    fn hold_for(&self, duration: f64) -> Approved {
+        let point = |time| Waypoint {
+            time,
+            left: Some(drape_compiler::plan::ArmPoint {
+                joints: self.last_target.left,
+                pose: self.fk(Arm::Left, &self.last_target.left),
+            }),
+            right: Some(drape_compiler::plan::ArmPoint {
+                joints: self.last_target.right,
+                pose: self.fk(Arm::Right, &self.last_target.right),
+            }),
+        };
+        Approved {
+            trajectory: Trajectory {
+                motion: Motion::Joint,
+                fine_tune_slot: None,
+                points: vec![point(0.0), point(duration.max(0.0))],
+            },
+            origin: Origin::Hold,
+        }
+    }
+
+    fn fk(&self, arm: Arm, q: &[f64; 7]) -> drape_core::Pose {
+        drape_core::Pose::from_isometry(&self.robot.arm(arm).fk(q))
+    }
+
+    fn send(
+        &mut self,
+        backend: &mut dyn RobotBackend,
+        trace: &mut TraceWriter,
+        step: usize,
+        approved: &Approved,
+    ) -> Result<(), Stop> {
+        let t = &approved.trajectory;
+        let arms = t.arms();
+        let (Some(first), Some(last)) = (t.points.first(), t.points.last()) else {
+            return Err(Stop::Fail(format!("step {step} has an empty trajectory; recompile the plan")));
+        };
+        let now = backend.state()?;
+        self.observe(&now);
+        for &arm in &arms {
+            let target = first.arm(arm).map(|p| p.joints).unwrap_or(*now.joints.get(arm));
+            let e = max_error(now.joints.get(arm), &target);
+            if e > self.opts.start_tolerance {
+                return Err(Stop::Fail(format!(
+                    "step {step}: the {arm} arm is {e:.3} rad from where the next trajectory starts (limit {:.3})",
+                    self.opts.start_tolerance
+                )));
+            }
+        }
+        let targets: Vec<[f64; 7]> = arms.iter().filter_map(|a| last.arm(*a).map(|p| p.joints)).collect();
+        let origin = match approved.origin {
+            Origin::Plan => "plan",
+            Origin::FineTune => "fine_tune",
+            Origin::Hold => "hold",
+        };
+        trace.write(Record::SentTrajectory {
+            step,
+            arms: arms.clone(),
+            points: t.points.len(),
+            duration: t.duration(),
+            origin: origin.into(),
+            targets,
+        })?;
+        self.report.trajectories_sent += 1;
+        let state = backend.follow(t, &self.opts.tolerances)?;
+        self.observe(&state);
+        let mut worst: f64 = 0.0;
+        for &arm in &arms {
+            let Some(target) = last.arm(arm) else { continue };
+            let e = max_error(state.joints.get(arm), &target.joints);
+            worst = worst.max(e);
+            *self.last_target.get_mut(arm) = target.joints;
+        }
+        trace.write(Record::Observed { step, state, max_joint_error: worst })?;
+        if worst > self.opts.tolerances.joint {
+            return Err(Stop::Fail(format!(
+                "step {step}: the robot ended {worst:.4} rad from the trajectory's end (limit {:.4})",
+                self.opts.tolerances.joint
+            )));
+        }
+        Ok(())
+    }
+
+    fn gripper(
+        &mut self,
+        backend: &mut dyn RobotBackend,
+        trace: &mut TraceWriter,
+        step: usize,
+        arm: Arm,
+        command: GripperCommand,
+    ) -> Result<(), Stop> {
+        let name = match command {
+            GripperCommand::Open => "open",
+            GripperCommand::Close => "close",
+        };
+        trace.write(Record::SentGripper { step, arm, command: name.into() })?;
+        self.report.gripper_commands += 1;
+        let g = backend.gripper(arm, command, &self.opts.tolerances)?;
+        let state = backend.state()?;
+        self.observe(&state);
+        trace.write(Record::Observed { step, state, max_joint_error: 0.0 })?;
+        match command {
+            GripperCommand::Close if backend.verifies_grasps() && !g.gripping => Err(Stop::Fail(format!(
+                "step {step}: the {arm} gripper closed on nothing (opening {:.0}%); the garment is not where the plan grasps it",
+                100.0 * g.opening
+            ))),
+            GripperCommand::Open if backend.verifies_grasps() && (g.gripping || g.opening < 0.5) => Err(Stop::Fail(
+                format!("step {step}: the {arm} gripper did not open (opening {:.0}%)", 100.0 * g.opening),
+            )),
+            _ => Ok(()),
+        }
+    }
+
+    fn fine_tune(
+        &mut self,
+        backend: &mut dyn RobotBackend,
+        trace: &mut TraceWriter,
+        step: usize,
+        slot_id: usize,
+    ) -> Result<(), Stop> {
+        let slot = self.plan.fine_tune_slots.get(slot_id).ok_or_else(|| {
+            Stop::Fail(format!("step {step} refers to fine-tune slot {slot_id}, which the plan does not have"))
+        })?;
+        let fail = |e: finetune::FineTuneError| Stop::Fail(e.to_string());
+        let (correction, nearest, cloud_points, garment_points) = match self.opts.fine_tune_mode {
+            FineTuneMode::Designed => {
+                trace.write(Record::Note {
+                    step: Some(step),
+                    message: format!(
+                        "fine-tune slot {slot_id} not measured ({} backend): grasping at the designed point",
+                        backend.name()
+                    ),
+                })?;
+                ([0.0; 3], slot.designed, 0, 0)
+            }
+            FineTuneMode::Measure => {
+                let camera = self.workcell.camera(self.opts.camera).ok_or_else(|| {
+                    Stop::Fail(format!("the workcell has no {:?} camera to fine-tune with", self.opts.camera))
+                })?;
+                let frame = backend.depth_frame(self.opts.camera)?;
+                let state = backend.state()?;
+                self.observe(&state);
+                let grippers: Vec<[f64; 3]> = Arm::BOTH
+                    .iter()
+                    .map(|a| self.robot.arm(*a).fk(state.joints.get(*a)).translation.vector.into())
+                    .collect();
+                let cloud = finetune::point_cloud(&frame, camera);
+                let garment = finetune::garment_points(
+                    &cloud,
+                    camera,
+                    slot.designed,
+                    &grippers,
+                    self.workcell.table.top_z(),
+                    &self.opts.fine_tune,
+                );
+                let (nearest, c) = finetune::propose(slot, &garment, cloud.len()).map_err(fail)?;
+                (c, nearest, cloud.len(), garment.len())
+            }
+        };
+        let (shifted, seed_correction, max_seed) =
+            finetune::shift(self.plan, slot, correction, self.robot, &self.opts.fine_tune).map_err(fail)?;
+        for (place, trajectory) in shifted {
+            self.corrected.insert(place, Approved { trajectory, origin: Origin::FineTune });
+        }
+        let record = Correction {
+            slot: slot_id,
+            arm: slot.arm,
+            designed: slot.designed,
+            nearest,
+            corrected: std::array::from_fn(|i| slot.designed[i] + correction[i]),
+            correction,
+            seed_correction,
+            max_seed_distance: max_seed,
+            cloud_points,
+            garment_points,
+        };
+        trace.write(Record::FineTuned(record.clone()))?;
+        self.report.corrections.push(record);
+        Ok(())
+    }
+}

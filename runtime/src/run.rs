@@ -1,0 +1,228 @@
+//! The whole pipeline of `drape run` on the simulator: hang the garment (the lift), perceive its
+//! shape and configuration, bind a plan under the gates, execute it with fine-tuning, let the
+//! garment settle and measure coverage, tracing every step.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use drape_core::StrategyId;
+use drape_robot::{Robot, Workcell};
+use drape_sim::scene::SceneOptions;
+use serde::{Deserialize, Serialize};
+
+use crate::binding::{Gates, bind};
+use crate::executor::{Executor, ExecutorOptions, Outcome};
+use crate::library::Library;
+use crate::perception::{ConfigurationEvidence, ShapeEvidence, Source};
+use crate::sim::{SimBackend, SimScene, prepare};
+use crate::trace::{Record, TraceError, TraceWriter};
+
+/// Settings of a simulated run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RunOptions {
+    /// Binding gates.
+    pub gates: Gates,
+    /// Executor settings.
+    pub executor: ExecutorOptions,
+    /// How the scene is simulated.
+    pub scene: SceneOptions,
+    /// Seconds the garment settles at the plan's start pose before the plan runs.
+    pub start_settle: f64,
+    /// Seconds the garment settles after the plan, before coverage is measured.
+    pub end_settle: f64,
+}
+
+impl Default for RunOptions {
+    fn default() -> RunOptions {
+        RunOptions {
+            gates: Gates::default(),
+            executor: ExecutorOptions::default(),
+            scene: SceneOptions::default(),
+            start_settle: 1.0,
+            end_settle: 2.0,
+        }
+    }
+}
+
+/// What `drape run --format json` prints: exactly the object.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunReport {
+    /// `sim`, `ros` or `csv`.
+    pub backend: String,
+    /// `oracle` or `models`.
+    pub perception: String,
+    /// The shape acted on (`null` when unknown).
+    pub shape: Option<String>,
+    /// The configuration acted on.
+    pub configuration: Option<u8>,
+    /// The plan run, e.g. `towel/3`.
+    pub plan: Option<String>,
+    /// `completed`, `refused` (nothing moved) or `aborted` (stopped, robot holding).
+    pub outcome: String,
+    /// Coverage of the crumpled garment before the run (simulator only), 0..=1.
+    pub coverage_before: Option<f64>,
+    /// Coverage after the run (simulator only), 0..=1.
+    pub coverage_after: Option<f64>,
+    /// Robot time of the execution, seconds (simulated seconds on `sim`).
+    pub duration_s: f64,
+    /// The run trace.
+    pub trace: PathBuf,
+}
+
+/// A run's report and the details a person reads beside it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunResult {
+    /// The report.
+    pub report: RunReport,
+    /// Why it was refused or aborted.
+    pub reason: Option<String>,
+    /// The scene, in words.
+    pub scene: String,
+    /// Steps completed of the plan's steps.
+    pub steps: (usize, usize),
+    /// Fine-tune corrections applied, metres.
+    pub corrections: Vec<[f64; 3]>,
+    /// Wall-clock seconds of the whole run (simulation included).
+    pub wall_s: f64,
+}
+
+/// Errors that stop a run before anything moved or a trace can be written.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The simulator could not build the scene.
+    #[error("cannot simulate the scene: {0}")]
+    Sim(#[from] drape_sim::SimError),
+    /// The trace.
+    #[error(transparent)]
+    Trace(#[from] TraceError),
+    /// Bad settings.
+    #[error("{0}")]
+    Options(String),
+}
+
+/// Perception on the simulator: the ground truth of the scene (labelled as such everywhere).
+pub fn oracle_evidence(scene: &SimScene) -> (ShapeEvidence, ConfigurationEvidence) {
+    let id = StrategyId { shape: scene.shape, configuration: scene.configuration };
+    (ShapeEvidence::oracle(scene.shape), ConfigurationEvidence::oracle(id))
+}
+
+/// Runs the pipeline on the simulated scene; `evidence` computes the perception from the
+/// prepared world (see [`oracle_evidence`]).
+pub fn run_sim(
+    scene: &SimScene,
+    library: &Library,
+    robot: &Robot,
+    workcell: &Workcell,
+    source: Source,
+    evidence: &mut dyn FnMut(&SimScene, &drape_sim::World) -> Result<(ShapeEvidence, ConfigurationEvidence), String>,
+    opts: &RunOptions,
+    mut trace: TraceWriter,
+) -> Result<RunResult, RunError> {
+    let started = Instant::now();
+    opts.gates.validate().map_err(RunError::Options)?;
+    trace.write(Record::Start {
+        drape_version: env!("CARGO_PKG_VERSION").into(),
+        backend: "sim".into(),
+        perception: source.name().into(),
+        scene: scene.to_string(),
+    })?;
+    let prepared = prepare(scene, workcell, &opts.scene)?;
+    let before = prepared.coverage_before.ratio;
+    let mut report = RunReport {
+        backend: "sim".into(),
+        perception: source.name().into(),
+        shape: None,
+        configuration: None,
+        plan: None,
+        outcome: "refused".into(),
+        coverage_before: Some(before),
+        coverage_after: None,
+        duration_s: 0.0,
+        trace: trace.path().to_path_buf(),
+    };
+    let mut result = RunResult {
+        report: report.clone(),
+        reason: None,
+        scene: scene.to_string(),
+        steps: (0, 0),
+        corrections: Vec::new(),
+        wall_s: 0.0,
+    };
+    let (shape, configuration) = match evidence(scene, &prepared.world) {
+        Ok(e) => e,
+        Err(reason) => {
+            let reason = format!("perception failed: {reason}; nothing moved");
+            trace.write(outcome("refused", Some(reason.clone()), None, None, Some(before), None))?;
+            result.reason = Some(reason);
+            result.wall_s = started.elapsed().as_secs_f64();
+            return Ok(result);
+        }
+    };
+    trace.write(Record::Shape(shape.clone()))?;
+    trace.write(Record::Configuration(configuration.clone()))?;
+    report.shape = shape.shape.map(|s| s.to_string());
+    let binding = match bind(library, &shape, &configuration, &opts.gates) {
+        Ok(b) => b,
+        Err(refusal) => {
+            trace.write(Record::Refused(refusal.clone()))?;
+            // A coverage "after" equals before: nothing moved, but the garment still hangs.
+            trace.write(outcome("refused", Some(refusal.to_string()), None, None, Some(before), None))?;
+            result.report = report;
+            result.reason = Some(refusal.to_string());
+            result.wall_s = started.elapsed().as_secs_f64();
+            return Ok(result);
+        }
+    };
+    trace.write(Record::Bound(binding.clone()))?;
+    report.configuration = Some(binding.strategy.configuration.get());
+    report.plan = Some(binding.strategy.to_string());
+    let plan = library.get(binding.strategy).expect("bind only returns strategies of the library");
+    let mut backend = match SimBackend::new(
+        prepared.world,
+        robot.clone(),
+        workcell.clone(),
+        &plan.start,
+        scene.seed,
+        opts.start_settle,
+    ) {
+        Ok(b) => b,
+        Err(e) => {
+            let reason = format!("cannot bring the simulated robot to the plan's start: {e}");
+            trace.write(outcome("aborted", Some(reason.clone()), None, Some(binding.strategy), Some(before), None))?;
+            report.outcome = "aborted".into();
+            result.report = report;
+            result.reason = Some(reason);
+            result.wall_s = started.elapsed().as_secs_f64();
+            return Ok(result);
+        }
+    };
+    let execution = Executor::new(plan, robot, workcell, opts.executor).run(&mut backend, &mut trace);
+    let settled = backend.settle(opts.end_settle);
+    let after = backend.coverage().map(|c| c.ratio);
+    let (name, reason, step) = match (&execution.outcome, settled) {
+        (Outcome::Completed, Ok(())) => ("completed", None, None),
+        (Outcome::Completed, Err(e)) => ("aborted", Some(format!("the garment could not settle: {e}")), None),
+        (Outcome::Aborted { step, reason }, _) => ("aborted", Some(reason.clone()), *step),
+    };
+    trace.write(outcome(name, reason.clone(), step, Some(binding.strategy), Some(before), after))?;
+    report.outcome = name.into();
+    report.coverage_after = after;
+    report.duration_s = execution.robot_time;
+    result.report = report;
+    result.reason = reason;
+    result.steps = (execution.steps_completed, plan.steps.len());
+    result.corrections = execution.corrections.iter().map(|c| c.correction).collect();
+    result.wall_s = started.elapsed().as_secs_f64();
+    Ok(result)
+}
+
+fn outcome(
+    name: &str,
+    reason: Option<String>,
+    step: Option<usize>,
+    strategy: Option<StrategyId>,
+    before: Option<f64>,
+    after: Option<f64>,
+) -> Record {
+    Record::Outcome { outcome: name.into(), reason, step, strategy, coverage_before: before, coverage_after: after }
+}

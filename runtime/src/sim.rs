@@ -1,0 +1,278 @@
+//! The `sim` backend: the simulator's Baxter and garment behind [`RobotBackend`].
+//!
+//! Joint trajectories are interpolated linearly between waypoints at the simulator's rate, turned
+//! into gripper poses by Baxter's forward kinematics and handed to the simulator's kinematic
+//! grippers, which carry the cloth they hold. The arms track perfectly (the simulator has no arm
+//! dynamics), so tracking checks pass by construction here; grasps, releases and the camera are
+//! simulated for real: a gripper that closes where there is no cloth catches nothing and reports
+//! it, and depth frames are rendered with the Xtion noise model.
+
+use std::sync::Arc;
+
+use drape_compiler::plan::{GripperCommand, PerArm, StartState, Trajectory};
+use drape_core::{Arm, Configuration, Shape};
+use drape_robot::nalgebra::{Isometry3, Translation3};
+use drape_robot::{CameraRole, Robot, Workcell};
+use drape_sim::camera::{Noise, RenderScene, render};
+use drape_sim::coverage::Coverage;
+use drape_sim::scene::{SceneOptions, drop_crumpled, grasp_and_hang, job_rng};
+use drape_sim::{GarmentSpec, Segments, SimError, World};
+use serde::{Deserialize, Serialize};
+
+use crate::backend::{BackendError, DepthFrame, GripperState, RobotBackend, RobotState, Tolerances};
+
+/// A simulated garment hanging in its known configuration, and how it got there.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimScene {
+    /// Shape.
+    pub shape: Shape,
+    /// Catalogue instance (1..=4).
+    pub instance: u8,
+    /// Known configuration (the grasped segment).
+    pub configuration: Configuration,
+    /// Seed of the drop, the grasp jitter and the camera noise.
+    pub seed: u64,
+}
+
+impl std::fmt::Display for SimScene {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "simulated {} #{} in configuration {}, seed {}",
+            self.shape, self.instance, self.configuration, self.seed
+        )
+    }
+}
+
+/// A prepared scene: the world with the garment hanging from the right gripper.
+pub struct Prepared {
+    /// The world.
+    pub world: World,
+    /// Coverage of the crumpled garment on the table before it was picked up (Eq. 7.1).
+    pub coverage_before: Coverage,
+    /// Vertices the first grasp caught.
+    pub caught: usize,
+    /// Whether it settled.
+    pub settled: bool,
+}
+
+/// Drops the garment crumpled, measures its coverage, grasps it in its configuration's segment
+/// with the right gripper, lifts it and lets it settle (the same scene as `drape_sim::hang` for
+/// the same seed).
+pub fn prepare(scene: &SimScene, workcell: &Workcell, opts: &SceneOptions) -> Result<Prepared, SimError> {
+    opts.validate()?;
+    let spec = GarmentSpec::get(scene.shape, scene.instance)?;
+    let garment = Arc::new(spec.build()?);
+    let segments = Segments::of(&garment);
+    let mut rng =
+        job_rng(scene.seed, &[spec.shape.index() as u64, spec.instance as u64, scene.configuration.get() as u64]);
+    let vertex = segments.grasp_vertex(&garment, scene.configuration, opts.jitter, &mut rng)?;
+    let mut world = drop_crumpled(garment, &workcell.table, opts, &mut rng)?;
+    let coverage_before = world.coverage().ok_or_else(|| SimError::InvalidParameter {
+        name: "workcell".into(),
+        message: "the workcell has no table".into(),
+    })?;
+    let (caught, settled) = grasp_and_hang(&mut world, Arm::Right, vertex, opts)?;
+    Ok(Prepared { world, coverage_before, caught, settled })
+}
+
+/// The simulated Baxter.
+pub struct SimBackend {
+    world: World,
+    robot: Robot,
+    workcell: Workcell,
+    joints: PerArm<[f64; 7]>,
+    grippers: PerArm<GripperState>,
+    noise: Noise,
+    rng: rand_chacha::ChaCha8Rng,
+    held: bool,
+}
+
+fn sim_err(e: SimError) -> BackendError {
+    BackendError::Disconnected(format!("the simulator failed: {e}"))
+}
+
+/// Linear interpolation of an arm's joints along a trajectory at time `t` (held at the ends).
+pub fn sample(trajectory: &Trajectory, arm: Arm, t: f64) -> Option<[f64; 7]> {
+    let pts = &trajectory.points;
+    let j = pts.partition_point(|p| p.time <= t);
+    if j == 0 {
+        return pts.first()?.arm(arm).map(|p| p.joints);
+    }
+    if j >= pts.len() {
+        return pts.last()?.arm(arm).map(|p| p.joints);
+    }
+    let (a, b) = (pts[j - 1].arm(arm)?, pts[j].arm(arm)?);
+    let span = pts[j].time - pts[j - 1].time;
+    let s = if span > 0.0 { ((t - pts[j - 1].time) / span).clamp(0.0, 1.0) } else { 1.0 };
+    Some(std::array::from_fn(|i| a.joints[i] + s * (b.joints[i] - a.joints[i])))
+}
+
+impl SimBackend {
+    /// Takes the world of a [`prepare`]d scene and brings the robot to the plan's start: the
+    /// holding gripper carries the garment from where the scene left it to the start pose (at
+    /// 0.2 m/s), the free gripper is placed at its start pose, and the garment settles for
+    /// `settle` seconds. This is the simulator's stand-in for the lift that precedes a plan.
+    pub fn new(
+        mut world: World,
+        robot: Robot,
+        workcell: Workcell,
+        start: &StartState,
+        seed: u64,
+        settle: f64,
+    ) -> Result<SimBackend, BackendError> {
+        let pose = |arm: Arm| robot.arm(arm).fk(start.joints.get(arm));
+        let holding = start.holding;
+        let free = holding.other();
+        world.set_gripper_pose(free, pose(free)).map_err(sim_err)?;
+        let from = world.gripper_pose(holding);
+        let to = pose(holding);
+        let distance = (to.translation.vector - from.translation.vector).norm();
+        let duration = (distance / 0.2).max(0.5);
+        world
+            .advance_with(duration, |w, s| {
+                let p = from.translation.vector.lerp(&to.translation.vector, s);
+                let q = from.rotation.try_slerp(&to.rotation, s, 1e-9).unwrap_or(to.rotation);
+                w.set_gripper_pose(holding, Isometry3::from_parts(Translation3::from(p), q))
+            })
+            .map_err(sim_err)?;
+        world.set_gripper_pose(holding, to).map_err(sim_err)?;
+        world.advance(settle.max(0.0)).map_err(sim_err)?;
+        let gripper = |arm: Arm| {
+            let gripping = !world.held(arm).is_empty();
+            GripperState {
+                opening: if world.is_closed(arm) { if gripping { 0.1 } else { 0.0 } } else { 1.0 },
+                gripping,
+                moving: false,
+            }
+        };
+        let grippers = PerArm { left: gripper(Arm::Left), right: gripper(Arm::Right) };
+        Ok(SimBackend {
+            world,
+            robot,
+            workcell,
+            joints: start.joints,
+            grippers,
+            noise: Noise::XTION,
+            rng: drape_sim::seeded_rng(seed ^ 0x5EED_CA3E),
+            held: false,
+        })
+    }
+
+    /// The world.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Coverage of the table now (Eq. 7.2).
+    pub fn coverage(&self) -> Option<Coverage> {
+        self.world.coverage()
+    }
+
+    /// Lets the garment come to rest for `seconds` (after the last release).
+    pub fn settle(&mut self, seconds: f64) -> Result<(), BackendError> {
+        self.world.advance(seconds.max(0.0)).map_err(sim_err)
+    }
+
+    /// Renders without noise (for tests and pictures).
+    pub fn set_noise(&mut self, noise: Noise) {
+        self.noise = noise;
+    }
+
+    fn place(&mut self, joints: &PerArm<[f64; 7]>) -> Result<(), BackendError> {
+        for arm in Arm::BOTH {
+            let pose = self.robot.arm(arm).fk(joints.get(arm));
+            self.world.set_gripper_pose(arm, pose).map_err(sim_err)?;
+        }
+        Ok(())
+    }
+}
+
+impl RobotBackend for SimBackend {
+    fn name(&self) -> &'static str {
+        "sim"
+    }
+
+    fn state(&mut self) -> Result<RobotState, BackendError> {
+        Ok(RobotState { time: self.world.time(), joints: self.joints, grippers: self.grippers })
+    }
+
+    fn follow(&mut self, trajectory: &Trajectory, _tolerances: &Tolerances) -> Result<RobotState, BackendError> {
+        if self.held {
+            return Err(BackendError::Disconnected("the simulated robot was told to hold; start a new run".into()));
+        }
+        let arms = trajectory.arms();
+        let duration = trajectory.duration();
+        if !(duration.is_finite() && duration >= 0.0) {
+            return Err(BackendError::Timeout { what: "a trajectory with a non-finite duration".into(), seconds: 0.0 });
+        }
+        let dt = self.world.settings().dt();
+        let steps = (duration / dt).ceil() as usize;
+        for k in 1..=steps {
+            let t = (k as f64 * dt).min(duration);
+            let mut q = self.joints;
+            for &arm in &arms {
+                if let Some(j) = sample(trajectory, arm, t) {
+                    *q.get_mut(arm) = j;
+                }
+            }
+            self.place(&q)?;
+            self.world.step().map_err(sim_err)?;
+            self.joints = q;
+        }
+        for &arm in &arms {
+            if let Some(j) = sample(trajectory, arm, duration) {
+                *self.joints.get_mut(arm) = j;
+            }
+        }
+        let joints = self.joints;
+        self.place(&joints)?;
+        self.state()
+    }
+
+    fn gripper(
+        &mut self,
+        arm: Arm,
+        command: GripperCommand,
+        _tolerances: &Tolerances,
+    ) -> Result<GripperState, BackendError> {
+        let close_time = self.world.settings().close_time;
+        let state = match command {
+            GripperCommand::Close => {
+                let caught = self.world.close_gripper(arm).map_err(sim_err)?;
+                let holds = !self.world.held(arm).is_empty();
+                // Baxter's fingers stop on cloth: a little open when they hold something.
+                let _ = caught;
+                GripperState { opening: if holds { 0.1 } else { 0.0 }, gripping: holds, moving: false }
+            }
+            GripperCommand::Open => {
+                self.world.open_gripper(arm).map_err(sim_err)?;
+                GripperState { opening: 1.0, gripping: false, moving: false }
+            }
+        };
+        self.world.advance(close_time).map_err(sim_err)?;
+        *self.grippers.get_mut(arm) = state;
+        Ok(state)
+    }
+
+    fn depth_frame(&mut self, camera: CameraRole) -> Result<DepthFrame, BackendError> {
+        let cam = self
+            .workcell
+            .camera(camera)
+            .ok_or_else(|| BackendError::Camera { camera, reason: "the workcell has no such camera".into() })?;
+        let image = render(&RenderScene::of_world(&self.world), cam, &self.noise, &mut self.rng);
+        Ok(DepthFrame {
+            camera,
+            time: self.world.time(),
+            width: image.width,
+            height: image.height,
+            depth_mm: image.depth_mm,
+        })
+    }
+
+    fn hold(&mut self) -> Result<(), BackendError> {
+        // Kinematic grippers stay where they are; refuse any further motion.
+        self.held = true;
+        Ok(())
+    }
+}
