@@ -5,6 +5,11 @@
 //! [`Approved`] can only be made here from a trajectory of the plan being run, from the
 //! fine-tune code's shift of a slot's trajectories inside its verified envelope, or as a hold at
 //! the last target sent. There is no way to hand the executor an arbitrary target.
+//!
+//! After a fine-tuned grasp the arm is at the shifted final waypoint, not the designed one; the
+//! next trajectory that moves that arm then starts from where the arm is (its first waypoint,
+//! which is the current position, is replaced by the shifted joints), as the compiler verified
+//! (the motion from each shifted final waypoint to the next trajectory's second waypoint).
 
 use std::collections::HashMap;
 
@@ -155,6 +160,8 @@ pub struct Executor<'a> {
     opts: ExecutorOptions,
     corrected: HashMap<(usize, usize), Approved>,
     last_target: PerArm<[f64; 7]>,
+    /// Where an arm really is after a fine-tuned trajectory (replaces the next first waypoint).
+    entry: PerArm<Option<[f64; 7]>>,
     report: Execution,
     first_time: Option<f64>,
     last_time: f64,
@@ -170,6 +177,7 @@ impl<'a> Executor<'a> {
             opts,
             corrected: HashMap::new(),
             last_target: plan.start.joints,
+            entry: PerArm { left: None, right: None },
             report: Execution {
                 outcome: Outcome::Completed,
                 steps_completed: 0,
@@ -293,8 +301,21 @@ impl<'a> Executor<'a> {
         step: usize,
         approved: &Approved,
     ) -> Result<(), Stop> {
-        let t = &approved.trajectory;
-        let arms = t.arms();
+        let mut entered = approved.trajectory.clone();
+        let arms = entered.arms();
+        for &arm in &arms {
+            if let (Some(q), Some(first)) = (*self.entry.get(arm), entered.points.first_mut()) {
+                let pose = self.fk(arm, &q);
+                let point = match arm {
+                    Arm::Left => first.left.as_mut(),
+                    Arm::Right => first.right.as_mut(),
+                };
+                if let Some(p) = point {
+                    *p = drape_compiler::plan::ArmPoint { joints: q, pose };
+                }
+            }
+        }
+        let t = &entered;
         let (Some(first), Some(last)) = (t.points.first(), t.points.last()) else {
             return Err(Stop::Fail(format!("step {step} has an empty trajectory; recompile the plan")));
         };
@@ -333,6 +354,11 @@ impl<'a> Executor<'a> {
             let e = max_error(state.joints.get(arm), &target.joints);
             worst = worst.max(e);
             *self.last_target.get_mut(arm) = target.joints;
+            match approved.origin {
+                Origin::FineTune => *self.entry.get_mut(arm) = Some(target.joints),
+                Origin::Plan => *self.entry.get_mut(arm) = None,
+                Origin::Hold => {}
+            }
         }
         trace.write(Record::Observed { step, state, max_joint_error: worst })?;
         if worst > self.opts.tolerances.joint {
