@@ -21,6 +21,13 @@ pub struct Fingerprint {
     pub workcell: String,
 }
 
+impl Fingerprint {
+    /// What `target` stamps on the plans it compiles.
+    pub fn of(target: &drape_compiler::Target) -> Fingerprint {
+        Fingerprint { robot: target.robot_hash.clone(), workcell: target.workcell_hash.clone() }
+    }
+}
+
 /// A plan that was not taken into the library, and why.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Rejected {
@@ -101,6 +108,24 @@ impl Library {
             lib.plans.insert(id, plan);
         }
         report.missing = lib.missing();
+        (lib, report)
+    }
+
+    /// Compiles the strategies under `paths` in-process against `target` (the front end and the
+    /// kinematic back end); strategies with errors have no plan and are reported as rejected
+    /// with their first error.
+    pub fn compile(paths: &[PathBuf], target: &drape_compiler::Target) -> (Library, LoadReport) {
+        let compiled = drape_compiler::compile(paths, &drape_compiler::Options::default(), target);
+        let plans: Vec<(PathBuf, Plan)> = compiled.plans.into_iter().map(|p| (p.header.source.clone(), p)).collect();
+        let (lib, mut report) = Library::from_plans(plans, &Fingerprint::of(target));
+        for s in &compiled.report.strategies {
+            if lib.get(s.id).is_none() {
+                report.rejected.push(Rejected {
+                    path: compiled.report.sources.get(s.source.file).map(|f| f.path().to_path_buf()).unwrap_or_default(),
+                    reason: format!("{} does not compile (run `drape check` on it)", s.id),
+                });
+            }
+        }
         (lib, report)
     }
 

@@ -10,6 +10,8 @@ mod check;
 mod explain;
 mod fmt;
 mod perception;
+mod run;
+mod trace;
 
 /// How results and diagnostics are printed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -65,6 +67,10 @@ enum Command {
     Explain(explain::ExplainArgs),
     /// GarNet and KCNet: GSM decision rule, preprocessing, training, evaluation.
     Perception(perception::PerceptionArgs),
+    /// Run the full pipeline: perceive, bind a plan, fine-tune, execute, report (simulator by default).
+    Run(run::RunArgs),
+    /// Run traces: `drape trace show FILE`.
+    Trace(trace::TraceArgs),
 }
 
 /// Parses the command line and runs the subcommand.
@@ -83,6 +89,8 @@ pub fn main() -> ExitCode {
         Command::Fmt(args) => fmt::run(args, cli.format),
         Command::Explain(args) => explain::run(args, cli.format),
         Command::Perception(args) => perception::run(args, cli.format),
+        Command::Run(args) => run::run(args, cli.format),
+        Command::Trace(args) => trace::run(args, cli.format),
     };
     exit.into()
 }

@@ -1,0 +1,226 @@
+//! `drape run`: the full pipeline on a backend (the simulator by default).
+
+use std::path::{Path, PathBuf};
+
+use clap::{Args, ValueEnum};
+use drape_compiler::Target;
+use drape_core::{Configuration, Shape};
+use drape_runtime::perception::Source;
+use drape_runtime::run::{RunOptions, RunResult, oracle_evidence, run_sim};
+use drape_runtime::sim::SimScene;
+use drape_runtime::{Fingerprint, Gates, Library, LoadReport, TraceWriter};
+
+use super::{Exit, Format};
+
+/// Which robot runs the plan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Backend {
+    /// The simulated Baxter and garment (the default: works from a fresh clone).
+    Sim,
+    /// The real Baxter over ROS 1 (build with `--features ros`).
+    Ros,
+    /// The thesis's 16-parameter CSV of commands for its MoveIt scripts.
+    Csv,
+}
+
+/// Where shape and configuration come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Perception {
+    /// The simulator's ground truth (labelled as such in every output; `sim` only).
+    Oracle,
+    /// Trained GarNet and KCNet models from `--models DIR` (build with `--features torch`).
+    Models,
+}
+
+/// Perceive, bind, fine-tune, execute, report.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The robot.
+    #[arg(long, value_enum, default_value_t = Backend::Sim)]
+    backend: Backend,
+    /// Perception: the simulator's ground truth, or trained models (`--models DIR`).
+    #[arg(long, value_enum)]
+    perception: Option<Perception>,
+    /// Folder of trained models (`garnet/` and `kcnet/`, as `drape perception train` writes).
+    #[arg(long)]
+    models: Option<PathBuf>,
+    /// Simulated garment shape.
+    #[arg(long, default_value_t = Shape::Towel)]
+    shape: Shape,
+    /// Simulated garment instance 1..=4.
+    #[arg(long, default_value_t = 1)]
+    instance: u8,
+    /// Simulated known configuration 1..=10 (where the garment is grasped).
+    #[arg(long, default_value = "3")]
+    configuration: Configuration,
+    /// Seed of the simulated drop, grasp and camera noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Compiled plans (`*.plan.ron`) to use instead of compiling the strategy library.
+    #[arg(long)]
+    plans: Option<PathBuf>,
+    /// The strategy library to compile on start (default: `strategies/` of this repository).
+    #[arg(long)]
+    strategies: Option<PathBuf>,
+    /// Workcell file (default: the strategy library's `workcell.ron`).
+    #[arg(long)]
+    workcell: Option<PathBuf>,
+    /// Where the run trace goes: a file, or a folder for a fresh `run-*.jsonl`
+    /// (default: `drape-runs/` in the system's temporary folder).
+    #[arg(long)]
+    trace: Option<PathBuf>,
+    /// Smallest GarNet vote share acted on.
+    #[arg(long, default_value_t = Gates::default().min_vote_share)]
+    min_vote_share: f64,
+    /// Smallest KCNet configuration probability acted on.
+    #[arg(long, default_value_t = Gates::default().min_configuration_probability)]
+    min_configuration_probability: f64,
+    /// Let KCNet's answer range over all 50 classes instead of the predicted shape's ten.
+    #[arg(long)]
+    no_shape_restriction: bool,
+}
+
+fn usage(message: impl std::fmt::Display) -> Exit {
+    eprintln!("error: {message}");
+    Exit::Usage
+}
+
+/// The strategy folder of the repository the current directory is in.
+fn default_strategies() -> Option<PathBuf> {
+    let cwd = std::env::current_dir().ok()?;
+    cwd.ancestors().map(|d| d.join("strategies")).find(|d| d.join("workcell.ron").is_file())
+}
+
+fn library(args: &RunArgs, target: &Target) -> Result<(Library, LoadReport, String), Exit> {
+    if let Some(dir) = &args.plans {
+        let (lib, report) = Library::load_dir(dir, &Fingerprint::of(target)).map_err(usage)?;
+        return Ok((lib, report, format!("plans from {}", dir.display())));
+    }
+    let dir = args.strategies.clone().or_else(default_strategies).ok_or_else(|| {
+        usage("no strategy library: run from the drape repository, or give --strategies DIR or --plans DIR")
+    })?;
+    let (lib, report) = Library::compile(std::slice::from_ref(&dir), target);
+    Ok((lib, report, format!("compiled {} in-process", dir.display())))
+}
+
+fn trace_path(args: &RunArgs) -> PathBuf {
+    match &args.trace {
+        Some(p) if p.extension().is_some_and(|e| e == "jsonl") || p.is_file() => p.clone(),
+        Some(dir) => TraceWriter::fresh_path(dir),
+        None => TraceWriter::fresh_path(&std::env::temp_dir().join("drape-runs")),
+    }
+}
+
+/// Runs `drape run`.
+pub fn run(args: RunArgs, format: Format) -> Exit {
+    let perception = match (args.perception, &args.models) {
+        (Some(Perception::Oracle), Some(_)) => return usage("--models is for --perception models, not oracle"),
+        (Some(p), _) => p,
+        (None, Some(_)) => Perception::Models,
+        (None, None) => Perception::Oracle,
+    };
+    if args.backend != Backend::Sim {
+        return usage(format!(
+            "`drape run --backend {}` needs a recognised garment from trained models on a real robot; this build runs \
+             the full pipeline on `--backend sim` only (the ROS backend is exercised by `cargo test -p drape-runtime \
+             --features ros`)",
+            match args.backend {
+                Backend::Ros => "ros",
+                _ => "csv",
+            }
+        ));
+    }
+    if perception == Perception::Models {
+        return usage(
+            "--perception models is not wired into `drape run` in this build; use --perception oracle (the \
+             simulator's ground truth, labelled as such) and `drape perception` to train and evaluate GarNet/KCNet",
+        );
+    }
+    let gates = Gates {
+        min_vote_share: args.min_vote_share,
+        min_configuration_probability: args.min_configuration_probability,
+        restrict_to_shape: !args.no_shape_restriction,
+    };
+    if let Err(e) = gates.validate() {
+        return usage(e);
+    }
+    let target = match args.workcell.clone().or_else(|| args.strategies.as_ref().map(|s| s.join("workcell.ron"))) {
+        Some(w) => Target::load(&w),
+        None => Target::default_for_repo(),
+    };
+    let target = match target {
+        Ok(t) => t,
+        Err(e) => return usage(e),
+    };
+    let (lib, load, origin) = match library(&args, &target) {
+        Ok(x) => x,
+        Err(exit) => return exit,
+    };
+    let path = trace_path(&args);
+    let trace = match TraceWriter::create(&path) {
+        Ok(t) => t,
+        Err(e) => return usage(e),
+    };
+    let scene = SimScene { shape: args.shape, instance: args.instance, configuration: args.configuration, seed: args.seed };
+    let opts = RunOptions { gates, ..RunOptions::default() };
+    let mut oracle = |s: &SimScene, _: &drape_sim::World| Ok(oracle_evidence(s));
+    let result = match run_sim(&scene, &lib, &target.robot, &target.workcell, Source::Oracle, &mut oracle, &opts, trace) {
+        Ok(r) => r,
+        Err(e) => return usage(e),
+    };
+    let exit = if result.report.outcome == "completed" { Exit::Ok } else { Exit::Abort };
+    match format {
+        Format::Json => match serde_json::to_string(&result.report) {
+            Ok(s) => {
+                println!("{s}");
+                if let Some(r) = &result.reason {
+                    eprintln!("{}: {r}", result.report.outcome);
+                }
+            }
+            Err(e) => return usage(format!("cannot print JSON: {e}")),
+        },
+        _ => print_human(&result, &lib, &load, &origin, &path),
+    }
+    exit
+}
+
+fn print_human(r: &RunResult, lib: &Library, load: &LoadReport, origin: &str, path: &Path) {
+    let rep = &r.report;
+    let or = |o: &Option<String>| o.clone().unwrap_or_else(|| "-".into());
+    println!("drape run on the {} backend", rep.backend);
+    println!("  perception     {}", Source::Oracle.label());
+    println!("  scene          {}", r.scene);
+    println!("  plans          {} plans ({origin}); {} of 50 pairs have none", load.loaded.len(), load.missing.len());
+    for rej in &load.rejected {
+        println!("                 refused {}: {}", rej.path.display(), rej.reason);
+    }
+    println!("  shape          {} [oracle]", or(&rep.shape));
+    println!("  configuration  {} [oracle]", rep.configuration.map_or("-".into(), |c| c.to_string()));
+    let plan = rep.plan.as_ref().and_then(|p| p.parse().ok()).and_then(|id| lib.get(id));
+    match plan {
+        Some(p) => println!(
+            "  plan           {}: {} steps, {} fine-tune slots, {:.1} s planned",
+            p.header.strategy,
+            p.steps.len(),
+            p.fine_tune_slots.len(),
+            p.header.duration
+        ),
+        None => println!("  plan           -"),
+    }
+    for c in &r.corrections {
+        println!("  fine-tune      correction ({:+.3}, {:+.3}, {:+.3}) m", c[0], c[1], c[2]);
+    }
+    let mut outcome = format!("{} ({} of {} steps)", rep.outcome, r.steps.0, r.steps.1);
+    if let Some(reason) = &r.reason {
+        outcome.push_str(&format!(": {reason}"));
+    }
+    println!("  outcome        {outcome}");
+    let pct = |c: Option<f64>| c.map_or("-".into(), |c| format!("{:.1}%", 100.0 * c));
+    println!("  coverage       {} before, {} after", pct(rep.coverage_before), pct(rep.coverage_after));
+    println!("  duration       {:.1} s robot time ({:.1} s wall, simulation included)", rep.duration_s, r.wall_s);
+    println!("  trace          {}", path.display());
+    println!(
+        "note: shape and configuration are the simulator's ground truth (--perception oracle), not a perception result; \
+         GarNet/KCNet models are trained with `drape perception train` (--features torch)"
+    );
+}
