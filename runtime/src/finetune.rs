@@ -75,8 +75,8 @@ pub struct Correction {
 pub enum FineTuneError {
     /// No garment point within the slot's search radius.
     #[error(
-        "fine-tune slot {slot} ({arm} grasp at ({:.3}, {:.3}, {:.3})): no garment point within {radius:.3} m of the designed point ({garment} of {cloud} cloud points kept as garment); the garment is not where the strategy expects it",
-        designed[0], designed[1], designed[2]
+        "fine-tune slot {slot} ({arm} grasp at ({:.3}, {:.3}, {:.3})): no garment point within {radius:.3} m of the designed point (the nearest is {}; {garment} of {cloud} cloud points kept as garment); the garment is not where the strategy expects it",
+        designed[0], designed[1], designed[2], nearest.map_or("none".to_string(), |d| format!("{d:.3} m away"))
     )]
     NoGarment {
         /// The slot.
@@ -91,6 +91,8 @@ pub enum FineTuneError {
         cloud: usize,
         /// Points kept.
         garment: usize,
+        /// Distance of the nearest kept point, if any.
+        nearest: Option<f64>,
     },
     /// The correction is outside the verified envelope.
     #[error(
@@ -191,6 +193,7 @@ pub fn propose(
             radius: slot.search_radius,
             cloud: cloud_points,
             garment: garment.len(),
+            nearest: garment.iter().map(|p| dist(p, &slot.designed)).min_by(f64::total_cmp),
         })?;
     let correction: [f64; 3] = std::array::from_fn(|i| nearest[i] + slot.offset[i] - slot.designed[i]);
     if !correction.iter().all(|c| c.is_finite()) || !slot.envelope.contains(correction) {

@@ -121,7 +121,12 @@ impl Library {
         for s in &compiled.report.strategies {
             if lib.get(s.id).is_none() {
                 report.rejected.push(Rejected {
-                    path: compiled.report.sources.get(s.source.file).map(|f| f.path().to_path_buf()).unwrap_or_default(),
+                    path: compiled
+                        .report
+                        .sources
+                        .get(s.source.file)
+                        .map(|f| f.path().to_path_buf())
+                        .unwrap_or_default(),
                     reason: format!("{} does not compile (run `drape check` on it)", s.id),
                 });
             }

@@ -382,3 +382,43 @@ impl std::fmt::Display for Summary {
         write!(f, "\n  duration     {:.1} s", self.duration_s)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn note(i: usize) -> Record {
+        Record::Note { step: Some(i), message: format!("note {i}") }
+    }
+
+    #[test]
+    fn records_round_trip_and_a_truncated_last_line_is_tolerated() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("sub/run.jsonl");
+        let mut w = TraceWriter::create(&path).unwrap();
+        for i in 0..3 {
+            w.write(note(i)).unwrap();
+        }
+        assert_eq!(w.records(), 3);
+        // A trace is never overwritten.
+        assert!(TraceWriter::create(&path).is_err());
+        let t = read_trace(&path).unwrap();
+        assert_eq!(t.lines.len(), 3);
+        assert_eq!(t.truncated, None);
+        assert_eq!(t.lines[2].record, note(2));
+        // A crash in the middle of a write leaves a prefix of the last line.
+        let mut bytes = std::fs::read(&path).unwrap();
+        bytes.extend_from_slice(br#"{"t":0.5,"record":"note","st"#);
+        std::fs::write(&path, &bytes).unwrap();
+        let t = read_trace(&path).unwrap();
+        assert_eq!((t.lines.len(), t.truncated), (3, Some(28)));
+        let s = t.summary(&path);
+        assert_eq!(s.outcome, "unfinished");
+        assert!(s.to_string().contains("the last line is truncated"), "{s}");
+        // Damage before the last line is corruption, with its line number.
+        let text = String::from_utf8(bytes).unwrap().replacen("note 1", "note 1\"", 1);
+        std::fs::write(&path, text).unwrap();
+        let e = read_trace(&path).unwrap_err().to_string();
+        assert!(e.contains("line 2"), "{e}");
+    }
+}

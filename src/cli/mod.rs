@@ -4,13 +4,13 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
-mod robot;
-mod sim;
 mod check;
 mod explain;
 mod fmt;
 mod perception;
+mod robot;
 mod run;
+mod sim;
 mod trace;
 
 /// How results and diagnostics are printed.

@@ -161,10 +161,12 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
         Ok(t) => t,
         Err(e) => return usage(e),
     };
-    let scene = SimScene { shape: args.shape, instance: args.instance, configuration: args.configuration, seed: args.seed };
+    let scene =
+        SimScene { shape: args.shape, instance: args.instance, configuration: args.configuration, seed: args.seed };
     let opts = RunOptions { gates, ..RunOptions::default() };
     let mut oracle = |s: &SimScene, _: &drape_sim::World| Ok(oracle_evidence(s));
-    let result = match run_sim(&scene, &lib, &target.robot, &target.workcell, Source::Oracle, &mut oracle, &opts, trace) {
+    let result = match run_sim(&scene, &lib, &target.robot, &target.workcell, Source::Oracle, &mut oracle, &opts, trace)
+    {
         Ok(r) => r,
         Err(e) => return usage(e),
     };

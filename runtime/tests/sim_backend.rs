@@ -1,0 +1,106 @@
+//! The `sim` backend: the camera calibration round trip, and a fine-tuned grasp that really
+//! catches the simulated cloth (and one that misses it and stops).
+
+mod support;
+
+use drape_core::{Arm, Configuration, Shape};
+use drape_robot::CameraRole;
+use drape_runtime::finetune::{FineTuneOptions, garment_points, point_cloud};
+use drape_runtime::sim::{SimBackend, SimScene, prepare};
+use drape_runtime::{Executor, ExecutorOptions, Outcome, RobotBackend, TraceWriter};
+use drape_sim::scene::SceneOptions;
+use support::Envelope;
+
+fn towel(seed: u64) -> SimScene {
+    SimScene { shape: Shape::Towel, instance: 1, configuration: Configuration::new(3).unwrap(), seed }
+}
+
+fn backend(
+    seed: u64,
+) -> (SimBackend, drape_robot::Robot, drape_robot::Workcell, drape_compiler::plan::PerArm<[f64; 7]>) {
+    let (robot, cell) = support::robot_cell();
+    let prepared = prepare(&towel(seed), &cell, &SceneOptions::default()).unwrap();
+    assert!(prepared.caught > 0);
+    let start = support::start_joints(&robot);
+    let plan_start = drape_compiler::plan::StartState {
+        holding: Arm::Right,
+        joints: start,
+        poses: drape_compiler::plan::PerArm { left: drape_core::Pose::IDENTITY, right: drape_core::Pose::IDENTITY },
+    };
+    let b = SimBackend::new(prepared.world, robot.clone(), cell.clone(), &plan_start, seed, 1.0).unwrap();
+    (b, robot, cell, start)
+}
+
+#[test]
+fn the_depth_frame_back_projects_onto_the_simulated_cloth() {
+    let (mut b, robot, cell, start) = backend(1);
+    // The holding gripper is where forward kinematics puts the start joints.
+    let fk = robot.arm(Arm::Right).fk(&start.right).translation.vector;
+    let held = b.world().gripper_pose(Arm::Right).translation.vector;
+    assert!((fk - held).norm() < 1e-9);
+    let state = b.state().unwrap();
+    assert!(state.grippers.right.gripping && !state.grippers.left.gripping);
+    let lowest = b.world().lowest_vertex().1;
+    let frame = b.depth_frame(CameraRole::Configuration).unwrap();
+    let camera = cell.camera(CameraRole::Configuration).unwrap();
+    let cloud = point_cloud(&frame, camera);
+    let grippers = [fk.into()];
+    let garment = garment_points(&cloud, camera, lowest, &grippers, cell.table.top_z(), &FineTuneOptions::default());
+    assert!(garment.len() > 500, "{} of {} points", garment.len(), cloud.len());
+    let d =
+        garment.iter().map(|p| (0..3).map(|i| (p[i] - lowest[i]).powi(2)).sum::<f64>().sqrt()).fold(f64::MAX, f64::min);
+    // The camera sees the front of the cloth; its lowest vertex is within the noise and a
+    // cloth thickness of a seen point.
+    assert!(d < 0.03, "the cloud's nearest point to the lowest vertex {lowest:?} is {d:.3} m away");
+}
+
+#[test]
+fn a_fine_tuned_grasp_catches_the_cloth_and_releases_the_other_gripper() {
+    let (mut b, robot, cell, start) = backend(1);
+    let lowest = b.world().lowest_vertex().1;
+    // Designed 4 cm off the real lowest point, as a strategy's estimate would be.
+    let designed = [lowest[0] + 0.02, lowest[1] + 0.03, lowest[2] - 0.02];
+    let plan = support::grasp_plan(&robot, start, designed, Envelope::Sphere { radius: 0.06 }, [0.0, 0.0, 0.01], 0.02);
+    let dir = tempfile::tempdir().unwrap();
+    let mut trace = TraceWriter::create(&dir.path().join("t.jsonl")).unwrap();
+    let exec = Executor::new(&plan, &robot, &cell, ExecutorOptions::default()).run(&mut b, &mut trace);
+    assert_eq!(exec.outcome, Outcome::Completed, "{exec:?}");
+    let c = &exec.corrections[0];
+    let moved = (0..3).map(|i| c.correction[i].powi(2)).sum::<f64>().sqrt();
+    assert!(moved > 0.01, "{c:?}");
+    // The left gripper holds cloth, the right let go: the garment now hangs from the left.
+    assert!(!b.world().held(Arm::Left).is_empty());
+    assert!(b.world().held(Arm::Right).is_empty());
+    assert!(exec.robot_time > 4.0, "{exec:?}");
+}
+
+#[test]
+fn a_grasp_beside_the_cloth_catches_nothing_and_the_run_stops_holding() {
+    let (mut b, robot, cell, start) = backend(2);
+    let lowest = b.world().lowest_vertex().1;
+    // 25 cm to the side, with no fine-tune correction allowed that far: the search finds
+    // nothing and the run stops before the arm moves.
+    let designed = [lowest[0], lowest[1] + 0.25, lowest[2]];
+    let plan = support::grasp_plan(&robot, start, designed, Envelope::Sphere { radius: 0.02 }, [0.0; 3], 0.02);
+    let dir = tempfile::tempdir().unwrap();
+    let mut trace = TraceWriter::create(&dir.path().join("t.jsonl")).unwrap();
+    let exec = Executor::new(&plan, &robot, &cell, ExecutorOptions::default()).run(&mut b, &mut trace);
+    let Outcome::Aborted { step: Some(0), reason } = &exec.outcome else { panic!("{exec:?}") };
+    assert!(reason.contains("no garment point within") || reason.contains("outside the verified envelope"), "{reason}");
+    assert_eq!(exec.trajectories_sent, 0);
+    // The simulated robot refuses to move after hold().
+    assert!(b.follow(&plan.steps[2].actions[1].clone().into_move(), &Default::default()).is_err());
+}
+
+trait IntoMove {
+    fn into_move(self) -> drape_compiler::plan::Trajectory;
+}
+
+impl IntoMove for drape_compiler::plan::Action {
+    fn into_move(self) -> drape_compiler::plan::Trajectory {
+        match self {
+            drape_compiler::plan::Action::Move(t) => t,
+            other => panic!("not a move: {other:?}"),
+        }
+    }
+}

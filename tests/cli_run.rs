@@ -1,0 +1,161 @@
+//! `drape run` on the simulated default and `drape trace show`: the JSON object, the labels, the
+//! trace it leaves, and a run killed in the middle.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn drape(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_drape"))
+        .args(args)
+        .current_dir(repo())
+        .env("NO_COLOR", "1")
+        .output()
+        .expect("drape runs")
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).to_path_buf()
+}
+
+fn code(o: &Output) -> i32 {
+    o.status.code().expect("exited, not killed by a signal")
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+#[test]
+fn the_simulated_default_prints_the_issue_object_and_leaves_a_trace() {
+    let dir = tempfile::tempdir().unwrap();
+    let trace = dir.path().join("run.jsonl");
+    let o = drape(&["run", "--format", "json", "--trace", trace.to_str().unwrap()]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {}", text(&o)));
+    let keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+    let mut expected = vec![
+        "backend",
+        "perception",
+        "shape",
+        "configuration",
+        "plan",
+        "outcome",
+        "coverage_before",
+        "coverage_after",
+        "duration_s",
+        "trace",
+    ];
+    let mut got = keys.clone();
+    got.sort();
+    expected.sort();
+    assert_eq!(got, expected);
+    assert_eq!(v["backend"], "sim");
+    assert_eq!(v["perception"], "oracle");
+    assert_eq!(v["shape"], "towel");
+    assert_eq!(v["configuration"], 3);
+    assert_eq!(v["plan"], "towel/3");
+    let outcome = v["outcome"].as_str().unwrap();
+    assert!(["completed", "aborted"].contains(&outcome), "{v}");
+    assert_eq!(code(&o), if outcome == "completed" { 0 } else { 3 }, "{}", text(&o));
+    let before = v["coverage_before"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&before));
+    assert!(v["coverage_after"].as_f64().is_some());
+    assert_eq!(v["trace"].as_str().unwrap(), trace.to_str().unwrap());
+    // The trace says the same, record by record.
+    let show = drape(&["trace", "show", trace.to_str().unwrap()]);
+    assert_eq!(code(&show), 0, "{}", text(&show));
+    let s = text(&show);
+    assert!(s.contains("backend      sim") && s.contains("perception   oracle"), "{s}");
+    assert!(s.contains("plan         towel/3") && s.contains(&format!("outcome      {outcome}")), "{s}");
+    let json = drape(&["--format", "json", "trace", "show", trace.to_str().unwrap()]);
+    let summary: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
+    assert_eq!(summary["outcome"], outcome);
+    assert!(summary["records"].as_u64().unwrap() >= 5, "{summary}");
+}
+
+#[test]
+fn the_human_report_names_everything_and_labels_the_oracle() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = drape(&["run", "--trace", dir.path().to_str().unwrap(), "--instance", "2"]);
+    let s = text(&o);
+    for needle in [
+        "oracle (simulator ground truth",
+        "shape          towel [oracle]",
+        "configuration  3 [oracle]",
+        "plan           towel/3",
+        "coverage",
+        "trace          ",
+    ] {
+        assert!(s.contains(needle), "missing {needle:?} in\n{s}");
+    }
+    assert!([0, 3].contains(&code(&o)), "{s}");
+    let traces: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert_eq!(traces.len(), 1);
+}
+
+#[test]
+fn refusals_and_bad_options_move_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    // A pair with no strategy: refused, exit 3, the reason says what to write.
+    let o = drape(&["run", "--format", "json", "--configuration", "7", "--trace", dir.path().to_str().unwrap()]);
+    assert_eq!(code(&o), 3, "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["outcome"], "refused");
+    assert_eq!(v["plan"], serde_json::Value::Null);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no compiled plan for towel/7"), "{}", text(&o));
+    let bad = drape(&["run", "--min-vote-share", "1.5"]);
+    assert_eq!(code(&bad), 2, "{}", text(&bad));
+    let bad = drape(&["run", "--instance", "9", "--trace", dir.path().to_str().unwrap()]);
+    assert_eq!(code(&bad), 2, "{}", text(&bad));
+    assert!(text(&bad).contains("instance"), "{}", text(&bad));
+    let missing = drape(&["trace", "show", "/nonexistent/run.jsonl"]);
+    assert_eq!(code(&missing), 2);
+}
+
+#[test]
+fn a_run_killed_mid_way_leaves_a_trace_that_parses_up_to_its_last_record() {
+    let dir = tempfile::tempdir().unwrap();
+    let trace = dir.path().join("killed.jsonl");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_drape"))
+        .args(["run", "--trace", trace.to_str().unwrap(), "--instance", "2"])
+        .current_dir(repo())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait until the robot is moving (a trajectory has been sent), then kill without warning.
+    let deadline = Instant::now() + Duration::from_secs(300);
+    loop {
+        let text = std::fs::read_to_string(&trace).unwrap_or_default();
+        if text.contains("\"sent_trajectory\"") {
+            break;
+        }
+        if Instant::now() > deadline || child.try_wait().unwrap().is_some() {
+            panic!("the run ended or never moved: {text}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let t = drape_runtime::read_trace(&trace).unwrap();
+    assert!(t.lines.len() >= 5, "{t:?}");
+    let show = drape(&["trace", "show", trace.to_str().unwrap()]);
+    assert_eq!(code(&show), 0, "{}", text(&show));
+    let s = text(&show);
+    // Killed while moving: no outcome line (or, if the kill came late, a complete one).
+    assert!(
+        s.contains("outcome      unfinished")
+            || s.contains("outcome      aborted")
+            || s.contains("outcome      completed"),
+        "{s}"
+    );
+    // Cut the last record in half, as a kill during the write would: still readable, and said.
+    let mut bytes = std::fs::read(&trace).unwrap();
+    let keep = bytes.len() - 10;
+    bytes.truncate(keep);
+    std::fs::write(&trace, &bytes).unwrap();
+    let show = drape(&["trace", "show", trace.to_str().unwrap()]);
+    assert_eq!(code(&show), 0, "{}", text(&show));
+    assert!(text(&show).contains("the last line is truncated"), "{}", text(&show));
+}
