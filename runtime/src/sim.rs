@@ -32,6 +32,8 @@ pub struct SimScene {
     pub configuration: Configuration,
     /// Seed of the drop, the grasp jitter and the camera noise.
     pub seed: u64,
+    /// The arm that picks the garment up and holds it while it is recognised.
+    pub lift_arm: Arm,
 }
 
 impl std::fmt::Display for SimScene {
@@ -44,7 +46,7 @@ impl std::fmt::Display for SimScene {
     }
 }
 
-/// A prepared scene: the world with the garment hanging from the right gripper.
+/// A prepared scene: the world with the garment hanging from the lift arm's gripper.
 pub struct Prepared {
     /// The world.
     pub world: World,
@@ -57,7 +59,7 @@ pub struct Prepared {
 }
 
 /// Drops the garment crumpled, measures its coverage, grasps it in its configuration's segment
-/// with the right gripper, lifts it and lets it settle (the same scene as `drape_sim::hang` for
+/// with the lift arm's gripper, lifts it and lets it settle (the same scene as `drape_sim::hang` for
 /// the same seed).
 pub fn prepare(scene: &SimScene, workcell: &Workcell, opts: &SceneOptions) -> Result<Prepared, SimError> {
     opts.validate()?;
@@ -72,7 +74,7 @@ pub fn prepare(scene: &SimScene, workcell: &Workcell, opts: &SceneOptions) -> Re
         name: "workcell".into(),
         message: "the workcell has no table".into(),
     })?;
-    let (caught, settled) = grasp_and_hang(&mut world, Arm::Right, vertex, opts)?;
+    let (caught, settled) = grasp_and_hang(&mut world, scene.lift_arm, vertex, opts)?;
     Ok(Prepared { world, coverage_before, caught, settled })
 }
 

@@ -12,7 +12,13 @@ use drape_sim::scene::SceneOptions;
 use support::Envelope;
 
 fn towel(seed: u64) -> SimScene {
-    SimScene { shape: Shape::Towel, instance: 1, configuration: Configuration::new(3).unwrap(), seed }
+    SimScene {
+        shape: Shape::Towel,
+        instance: 1,
+        configuration: Configuration::new(3).unwrap(),
+        seed,
+        lift_arm: Arm::Right,
+    }
 }
 
 fn backend(

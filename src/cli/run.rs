@@ -161,8 +161,18 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
         Ok(t) => t,
         Err(e) => return usage(e),
     };
-    let scene =
-        SimScene { shape: args.shape, instance: args.instance, configuration: args.configuration, seed: args.seed };
+    // The simulated lift uses the arm the library's strategy for the true pair starts with (the
+    // right arm when there is none): on a real robot the lift arm is fixed, and a plan that starts
+    // with the other arm holding is refused by the executor before anything moves.
+    let truth = drape_core::StrategyId { shape: args.shape, configuration: args.configuration };
+    let lift_arm = lib.get(truth).map_or(drape_core::Arm::Right, |p| p.start.holding);
+    let scene = SimScene {
+        shape: args.shape,
+        instance: args.instance,
+        configuration: args.configuration,
+        seed: args.seed,
+        lift_arm,
+    };
     let opts = RunOptions { gates, ..RunOptions::default() };
     let mut oracle = |s: &SimScene, _: &drape_sim::World| Ok(oracle_evidence(s));
     let result = match run_sim(&scene, &lib, &target.robot, &target.workcell, Source::Oracle, &mut oracle, &opts, trace)

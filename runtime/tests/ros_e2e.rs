@@ -1,0 +1,143 @@
+//! A **compiled** plan (strategies/towel/3.drape, compiled in-process) executed by the executor
+//! through the ROS backend against a real `roscore` and the fake Baxter; and the executor's
+//! failure path when the fake's gripper closes on nothing in the middle of the plan. The fake has no garment, so the
+//! fine-tune slots are taken at their designed points (traced as notes).
+#![cfg(feature = "ros")]
+
+mod ros_support;
+
+use std::path::Path;
+use std::time::Instant;
+
+use drape_compiler::plan::{GripperCommand, Plan};
+use drape_compiler::{Options, Target, compile};
+use drape_core::Arm;
+use drape_runtime::ros::RosConfig;
+use drape_runtime::ros::fake::Received;
+use drape_runtime::trace::{Record, read_trace};
+use drape_runtime::{Executor, ExecutorOptions, FineTuneMode, Outcome, RobotBackend, Tolerances, TraceWriter};
+use ros_support::*;
+
+fn compiled_towel3() -> (Target, Plan) {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let target = Target::load(&repo.join("strategies/workcell.ron")).expect("the repository's workcell");
+    let compiled = compile(&[repo.join("strategies")], &Options::default(), &target);
+    let plan =
+        compiled.plans.into_iter().find(|p| p.header.strategy.to_string() == "towel/3").expect("towel/3 compiles");
+    (target, plan)
+}
+
+fn joints_arg(q: &[f64; 7]) -> String {
+    q.map(|x| x.to_string()).join(",")
+}
+
+fn run_on_fake(
+    name: &str,
+    prefix: &str,
+    object_after_setup: bool,
+) -> (Plan, drape_runtime::Execution, Vec<Received>, Vec<Record>, f64) {
+    let master = shared_master().expect("checked by the caller");
+    let (target, plan) = compiled_towel3();
+    let (left, right) = (joints_arg(&plan.start.joints.left), joints_arg(&plan.start.joints.right));
+    let mut args = vec!["--name", name, "--prefix", prefix, "--velocity-limited", "--left", &left, "--right", &right];
+    let mut fake = Fake::spawn(master, &args);
+    let config = RosConfig {
+        node_name: format!("drape_{name}"),
+        speed_ratio: Some(0.9),
+        connect_timeout: 10.0,
+        ..RosConfig::default()
+    };
+    let mut baxter = drape_runtime::ros::RosBackend::connect(config.with_topic_prefix(prefix)).expect("connects");
+    // The lift before a plan closes the holding gripper on the garment.
+    let g = baxter.gripper(plan.start.holding, GripperCommand::Close, &Tolerances::default()).expect("closes");
+    assert!(g.gripping, "{g:?}");
+    if !object_after_setup {
+        fake.switch("object absent");
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ros.jsonl");
+    let mut trace = TraceWriter::create(&path).unwrap();
+    let opts = ExecutorOptions { fine_tune_mode: FineTuneMode::Designed, ..ExecutorOptions::default() };
+    let t0 = Instant::now();
+    let exec = Executor::new(&plan, &target.robot, &target.workcell, opts).run(&mut baxter, &mut trace);
+    let wall = t0.elapsed().as_secs_f64();
+    let records = read_trace(&path).unwrap().lines.into_iter().map(|l| l.record).collect();
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    (plan, exec, fake.received(), records, wall)
+}
+
+#[test]
+fn a_compiled_plan_runs_end_to_end_through_the_ros_backend() {
+    if shared_master().is_none() {
+        return;
+    }
+    let (plan, exec, received, records, wall) = run_on_fake("fake_compiled", "/compiled", true);
+    assert_eq!(exec.outcome, Outcome::Completed, "{exec:?}");
+    assert_eq!(exec.steps_completed, plan.steps.len());
+    println!(
+        "towel/3 on the fake Baxter over ROS: {} steps, {} trajectories, {} gripper commands, {:.1} s planned, {:.1} s robot time, {:.1} s wall",
+        plan.steps.len(),
+        exec.trajectories_sent,
+        exec.gripper_commands,
+        plan.header.duration,
+        exec.robot_time,
+        wall
+    );
+    // Every joint command the fake received lies between plan waypoints: the last command of
+    // each arm is the plan's last target of that arm.
+    for arm in Arm::BOTH {
+        let last_planned = plan
+            .trajectories()
+            .filter_map(|(_, t)| t.points.last().and_then(|p| p.arm(arm)).map(|p| p.joints))
+            .last()
+            .expect("both arms move");
+        let commands = joint_commands(&received, arm);
+        let last_sent = &commands.last().expect("commands were sent").1;
+        assert!(
+            (0..7).all(|i| (last_sent[i] - last_planned[i]).abs() < 1e-6),
+            "{arm}: {last_sent:?} vs {last_planned:?}"
+        );
+    }
+    let grippers = received.iter().filter(|r| matches!(r, Received::Gripper { .. })).count();
+    // The setup close of the holding gripper, then the plan's.
+    assert_eq!(grippers, exec.gripper_commands + 1);
+    assert!(records.iter().any(|r| matches!(r, Record::Note { message, .. } if message.contains("designed point"))));
+    assert!(records.iter().filter(|r| matches!(r, Record::Observed { .. })).count() > exec.trajectories_sent);
+    // Robot time follows the plan's timing (ROS time of the fake).
+    assert!(
+        exec.robot_time >= 0.9 * plan.header.duration,
+        "{} s for a {} s plan",
+        exec.robot_time,
+        plan.header.duration
+    );
+}
+
+#[test]
+fn a_gripper_that_closes_on_nothing_stops_the_compiled_plan() {
+    if shared_master().is_none() {
+        return;
+    }
+    let (plan, exec, received, records, _) = run_on_fake("fake_empty", "/empty", false);
+    // The first grasp of the plan closes on nothing: hold, stop, nothing after it is sent.
+    let first_close = plan
+        .steps
+        .iter()
+        .position(|s| {
+            s.actions
+                .iter()
+                .any(|a| matches!(a, drape_compiler::plan::Action::Gripper { command: GripperCommand::Close, .. }))
+        })
+        .unwrap();
+    let Outcome::Aborted { step: Some(step), reason } = &exec.outcome else { panic!("{exec:?}") };
+    assert_eq!(*step, first_close);
+    assert!(reason.contains("closed on nothing"), "{reason}");
+    let sent_after = records
+        .iter()
+        .skip_while(|r| !matches!(r, Record::SentGripper { command, .. } if command == "close"))
+        .filter(|r| matches!(r, Record::SentTrajectory { .. } | Record::SentGripper { .. }))
+        .count();
+    assert_eq!(sent_after, 1, "only the failed close itself");
+    // hold() commanded the arms where they were.
+    let left = joint_commands(&received, Arm::Left);
+    assert!(!left.is_empty());
+}
