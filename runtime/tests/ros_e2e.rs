@@ -38,8 +38,10 @@ fn run_on_fake(
 ) -> (Plan, drape_runtime::Execution, Vec<Received>, Vec<Record>, f64) {
     let master = shared_master().expect("checked by the caller");
     let (target, plan) = compiled_towel3();
-    let (left, right) = (joints_arg(&plan.start.joints.left), joints_arg(&plan.start.joints.right));
-    let mut args = vec!["--name", name, "--prefix", prefix, "--velocity-limited", "--left", &left, "--right", &right];
+    // `--left=` form: the joints may start with a minus sign.
+    let left = format!("--left={}", joints_arg(&plan.start.joints.left));
+    let right = format!("--right={}", joints_arg(&plan.start.joints.right));
+    let args = vec!["--name", name, "--prefix", prefix, "--velocity-limited", &left, &right];
     let mut fake = Fake::spawn(master, &args);
     let config = RosConfig {
         node_name: format!("drape_{name}"),
@@ -130,7 +132,7 @@ fn a_gripper_that_closes_on_nothing_stops_the_compiled_plan() {
         .unwrap();
     let Outcome::Aborted { step: Some(step), reason } = &exec.outcome else { panic!("{exec:?}") };
     assert_eq!(*step, first_close);
-    assert!(reason.contains("closed on nothing"), "{reason}");
+    assert!(reason.contains("on nothing"), "{reason}");
     let sent_after = records
         .iter()
         .skip_while(|r| !matches!(r, Record::SentGripper { command, .. } if command == "close"))

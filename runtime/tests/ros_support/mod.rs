@@ -363,7 +363,7 @@ pub fn three_step_plan() -> Plan {
             source: "tests/hand-built.drape".into(),
             hashes: Hashes { source: "0".repeat(64), robot: "0".repeat(64), workcell: "0".repeat(64) },
             tool_offset: 0.1577,
-            timing: Timing { velocity_scale: 0.5, acceleration: 1.0, cartesian_speed: 0.1 },
+            timing: Timing { velocity_scale: 0.5, acceleration: 1.0, cartesian_speed: 0.1, gripper_time: 1.0 },
             duration: 0.0,
         },
         start: StartState {
