@@ -5,9 +5,13 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand, ValueEnum};
 
 mod check;
+mod compile;
 mod explain;
+mod export;
 mod fmt;
+mod import;
 mod perception;
+mod render;
 mod robot;
 mod run;
 mod sim;
@@ -71,6 +75,14 @@ enum Command {
     Run(run::RunArgs),
     /// Run traces: `drape trace show FILE`.
     Trace(trace::TraceArgs),
+    /// Compile strategies to reachability-checked plans (one `<shape>-<n>.plan.ron` each).
+    Compile(compile::CompileArgs),
+    /// Import the thesis authors' CSV strategies (`thesis-csv`) as a strategy file.
+    Import(import::ImportArgs),
+    /// Export a plan as the thesis's 16-parameter CSV (`csv`).
+    Export(export::ExportArgs),
+    /// Draw a plan (top and side view) as SVG.
+    Render(render::RenderArgs),
 }
 
 /// Parses the command line and runs the subcommand.
@@ -91,6 +103,10 @@ pub fn main() -> ExitCode {
         Command::Perception(args) => perception::run(args, cli.format),
         Command::Run(args) => run::run(args, cli.format),
         Command::Trace(args) => trace::run(args, cli.format),
+        Command::Compile(args) => compile::run(args, cli.format),
+        Command::Import(args) => import::run(args, cli.format),
+        Command::Export(args) => export::run(args, cli.format),
+        Command::Render(args) => render::run(args, cli.format),
     };
     exit.into()
 }
