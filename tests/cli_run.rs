@@ -159,3 +159,41 @@ fn a_run_killed_mid_way_leaves_a_trace_that_parses_up_to_its_last_record() {
     assert_eq!(code(&show), 0, "{}", text(&show));
     assert!(text(&show).contains("the last line is truncated"), "{}", text(&show));
 }
+
+#[test]
+fn the_csv_backend_writes_what_drape_export_csv_writes_for_the_same_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let plans = dir.path().join("plans");
+    let o = drape(&["compile", "-o", plans.to_str().unwrap(), "strategies"]);
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let exported = dir.path().join("export.csv");
+    let plan = plans.join("towel-3.plan.ron");
+    let o = drape(&["export", "csv", "-o", exported.to_str().unwrap(), plan.to_str().unwrap()]);
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let ran = dir.path().join("run.csv");
+    let trace = dir.path().join("csv.jsonl");
+    let o = drape(&[
+        "run",
+        "--backend",
+        "csv",
+        "--plans",
+        plans.to_str().unwrap(),
+        "--out",
+        ran.to_str().unwrap(),
+        "--trace",
+        trace.to_str().unwrap(),
+        "--format",
+        "json",
+    ]);
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        (v["backend"].as_str(), v["perception"].as_str(), v["outcome"].as_str()),
+        (Some("csv"), Some("none"), Some("completed"))
+    );
+    assert!(v["coverage_before"].is_null());
+    // towel/3 has no `wait`: the commands sent are the plan's, row for row.
+    assert_eq!(std::fs::read_to_string(&ran).unwrap(), std::fs::read_to_string(&exported).unwrap());
+    let show = text(&drape(&["trace", "show", trace.to_str().unwrap()]));
+    assert!(show.contains("grasps are not verified") && show.contains("designed point"), "{show}");
+}

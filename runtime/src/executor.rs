@@ -237,6 +237,15 @@ impl<'a> Executor<'a> {
             )));
         }
         trace.write(Record::Observed { step: 0, state, max_joint_error: 0.0 })?;
+        if !backend.verifies_grasps() {
+            trace.write(Record::Note {
+                step: None,
+                message: format!(
+                    "the {} backend cannot tell whether a grasp caught anything: grasps are not verified",
+                    backend.name()
+                ),
+            })?;
+        }
         for (s, step) in self.plan.steps.iter().enumerate() {
             *at_step = Some(s);
             trace.write(Record::Step { index: s, label: step.label.clone(), line: step.span.line })?;

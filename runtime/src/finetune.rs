@@ -291,7 +291,13 @@ pub fn shift(
                 });
             }
             worst = worst.max(d);
-            *point = ArmPoint { joints: solution.joints, pose: drape_core::Pose::from_isometry(&pose) };
+            // The designed orientation exactly, the position shifted (no round trip through a
+            // rotation matrix).
+            let mut shifted_pose = point.pose;
+            for (p, c) in shifted_pose.position.iter_mut().zip(correction) {
+                *p += c;
+            }
+            *point = ArmPoint { joints: solution.joints, pose: shifted_pose };
         }
         out.push(((s, a), shifted));
     }

@@ -78,6 +78,88 @@ pub struct RunArgs {
     /// Let KCNet's answer range over all 50 classes instead of the predicted shape's ten.
     #[arg(long)]
     no_shape_restriction: bool,
+    /// `--backend csv`: where the CSV goes (default: beside the trace, `.csv`).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// `--backend csv`: the plan for `--shape`/`--configuration` executed into the thesis CSV (no
+/// perception, no camera, grasps not verified; all said in the trace).
+fn run_csv(
+    args: &RunArgs,
+    lib: &Library,
+    target: &Target,
+    mut trace: TraceWriter,
+    path: &Path,
+    format: Format,
+) -> Exit {
+    use drape_runtime::csv::CsvBackend;
+    use drape_runtime::{Executor, ExecutorOptions, FineTuneMode, Outcome, Record};
+    let id = drape_core::StrategyId { shape: args.shape, configuration: args.configuration };
+    let Some(plan) = lib.get(id) else {
+        return usage(format!("no compiled plan for {id}; write strategies/{}/{}.drape", id.shape, id.configuration));
+    };
+    let out = args.out.clone().unwrap_or_else(|| path.with_extension("csv"));
+    let start = Record::Start {
+        drape_version: env!("CARGO_PKG_VERSION").into(),
+        backend: "csv".into(),
+        perception: "none".into(),
+        scene: format!("plan {id} chosen on the command line, written to {}", out.display()),
+    };
+    if let Err(e) = trace.write(start) {
+        return usage(e);
+    }
+    let mut backend = CsvBackend::new(plan);
+    let opts = ExecutorOptions { fine_tune_mode: FineTuneMode::Designed, ..ExecutorOptions::default() };
+    let exec = Executor::new(plan, &target.robot, &target.workcell, opts).run(&mut backend, &mut trace);
+    let (name, reason) = match &exec.outcome {
+        Outcome::Completed => ("completed", None),
+        Outcome::Aborted { reason, .. } => ("aborted", Some(reason.clone())),
+    };
+    if let Err(e) = backend.finish(&out) {
+        return usage(format!("cannot write {}: {e}", out.display()));
+    }
+    let end = Record::Outcome {
+        outcome: name.into(),
+        reason: reason.clone(),
+        step: None,
+        strategy: Some(id),
+        coverage_before: None,
+        coverage_after: None,
+    };
+    if let Err(e) = trace.write(end) {
+        return usage(e);
+    }
+    let report = drape_runtime::run::RunReport {
+        backend: "csv".into(),
+        perception: "none".into(),
+        shape: Some(id.shape.to_string()),
+        configuration: Some(id.configuration.get()),
+        plan: Some(id.to_string()),
+        outcome: name.into(),
+        coverage_before: None,
+        coverage_after: None,
+        duration_s: exec.robot_time,
+        trace: path.to_path_buf(),
+    };
+    match format {
+        Format::Json => match serde_json::to_string(&report) {
+            Ok(s) => println!("{s}"),
+            Err(e) => return usage(format!("cannot print JSON: {e}")),
+        },
+        _ => {
+            println!("drape run on the csv backend (commands only: no perception, no camera, grasps not verified)");
+            println!("  plan           {id}: {} steps, {:.1} s planned", plan.steps.len(), plan.header.duration);
+            println!("  outcome        {name}{}", reason.as_ref().map_or(String::new(), |r| format!(": {r}")));
+            println!(
+                "  csv            {} ({} commands)",
+                out.display(),
+                exec.trajectories_sent + exec.gripper_commands
+            );
+            println!("  trace          {}", path.display());
+        }
+    }
+    if name == "completed" { Exit::Ok } else { Exit::Abort }
 }
 
 fn usage(message: impl std::fmt::Display) -> Exit {
@@ -119,16 +201,12 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
         (None, Some(_)) => Perception::Models,
         (None, None) => Perception::Oracle,
     };
-    if args.backend != Backend::Sim {
-        return usage(format!(
-            "`drape run --backend {}` needs a recognised garment from trained models on a real robot; this build runs \
-             the full pipeline on `--backend sim` only (the ROS backend is exercised by `cargo test -p drape-runtime \
-             --features ros`)",
-            match args.backend {
-                Backend::Ros => "ros",
-                _ => "csv",
-            }
-        ));
+    if args.backend == Backend::Ros {
+        return usage(
+            "`drape run --backend ros` needs a garment recognised by trained models on the real robot, which this \
+             build does not wire into `drape run`; the ROS backend is exercised end to end by `cargo test -p \
+             drape-runtime --features ros` (a compiled plan on the fake Baxter)",
+        );
     }
     if perception == Perception::Models {
         return usage(
@@ -161,6 +239,9 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
         Ok(t) => t,
         Err(e) => return usage(e),
     };
+    if args.backend == Backend::Csv {
+        return run_csv(&args, &lib, &target, trace, &path, format);
+    }
     // The simulated lift uses the arm the library's strategy for the true pair starts with (the
     // right arm when there is none): on a real robot the lift arm is fixed, and a plan that starts
     // with the other arm holding is refused by the executor before anything moves.
