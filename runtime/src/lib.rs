@@ -7,6 +7,8 @@ pub mod csv;
 pub mod executor;
 pub mod finetune;
 pub mod library;
+#[cfg(feature = "torch")]
+pub mod models;
 pub mod perception;
 #[cfg(feature = "ros")]
 pub mod ros;

@@ -14,7 +14,7 @@ use crate::binding::{Gates, bind};
 use crate::executor::{Executor, ExecutorOptions, Outcome};
 use crate::library::Library;
 use crate::perception::{ConfigurationEvidence, ShapeEvidence, Source};
-use crate::sim::{SimBackend, SimScene, prepare};
+use crate::sim::{SimBackend, SimScene, prepare, prepare_observed};
 use crate::trace::{Record, TraceError, TraceWriter};
 
 /// Settings of a simulated run.
@@ -106,19 +106,75 @@ pub fn oracle_evidence(scene: &SimScene) -> (ShapeEvidence, ConfigurationEvidenc
     (ShapeEvidence::oracle(scene.shape), ConfigurationEvidence::oracle(id))
 }
 
-/// Runs the pipeline on the simulated scene; `evidence` computes the perception from the
-/// prepared world (see [`oracle_evidence`]).
+/// What recognises the garment during a simulated run.
+pub trait Perceiver {
+    /// Oracle or models.
+    fn source(&self) -> Source;
+
+    /// Whether it watches the lift (then [`Perceiver::lift_frame`] is called at 10 Hz).
+    fn watches_lift(&self) -> bool;
+
+    /// One frame of the lift (and of the hanging garment after it); `true` once decided.
+    fn lift_frame(&mut self, world: &drape_sim::World, workcell: &Workcell) -> bool;
+
+    /// The shape, after the lift.
+    fn shape(&mut self, scene: &SimScene) -> Result<ShapeEvidence, String>;
+
+    /// The configuration of the hanging, settled garment.
+    fn configuration(
+        &mut self,
+        scene: &SimScene,
+        world: &drape_sim::World,
+        workcell: &Workcell,
+        shape: &ShapeEvidence,
+        gates: &Gates,
+    ) -> Result<ConfigurationEvidence, String>;
+}
+
+/// The simulator's ground truth.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Oracle;
+
+impl Perceiver for Oracle {
+    fn source(&self) -> Source {
+        Source::Oracle
+    }
+    fn watches_lift(&self) -> bool {
+        false
+    }
+    fn lift_frame(&mut self, _: &drape_sim::World, _: &Workcell) -> bool {
+        true
+    }
+    fn shape(&mut self, scene: &SimScene) -> Result<ShapeEvidence, String> {
+        Ok(oracle_evidence(scene).0)
+    }
+    fn configuration(
+        &mut self,
+        scene: &SimScene,
+        _: &drape_sim::World,
+        _: &Workcell,
+        _: &ShapeEvidence,
+        _: &Gates,
+    ) -> Result<ConfigurationEvidence, String> {
+        Ok(oracle_evidence(scene).1)
+    }
+}
+
+/// Seconds the garment may hang in front of the shape camera for GarNet to decide.
+pub const MAX_HANG_S: f64 = 6.0;
+
+/// Runs the pipeline on the simulated scene with `perceiver` recognising the garment.
 pub fn run_sim(
     scene: &SimScene,
     library: &Library,
     robot: &Robot,
     workcell: &Workcell,
-    source: Source,
-    evidence: &mut dyn FnMut(&SimScene, &drape_sim::World) -> Result<(ShapeEvidence, ConfigurationEvidence), String>,
+    perceiver: &mut dyn Perceiver,
     opts: &RunOptions,
     mut trace: TraceWriter,
 ) -> Result<RunResult, RunError> {
     let started = Instant::now();
+    let source = perceiver.source();
     opts.gates.validate().map_err(RunError::Options)?;
     trace.write(Record::Start {
         drape_version: env!("CARGO_PKG_VERSION").into(),
@@ -126,7 +182,11 @@ pub fn run_sim(
         perception: source.name().into(),
         scene: scene.to_string(),
     })?;
-    let prepared = prepare(scene, workcell, &opts.scene)?;
+    let prepared = if perceiver.watches_lift() {
+        prepare_observed(scene, workcell, &opts.scene, MAX_HANG_S, &mut |w| perceiver.lift_frame(w, workcell))?
+    } else {
+        prepare(scene, workcell, &opts.scene)?
+    };
     let before = prepared.coverage_before.ratio;
     let mut report = RunReport {
         backend: "sim".into(),
@@ -148,7 +208,10 @@ pub fn run_sim(
         corrections: Vec::new(),
         wall_s: 0.0,
     };
-    let (shape, configuration) = match evidence(scene, &prepared.world) {
+    let evidence = perceiver.shape(scene).and_then(|shape| {
+        perceiver.configuration(scene, &prepared.world, workcell, &shape, &opts.gates).map(|c| (shape, c))
+    });
+    let (shape, configuration) = match evidence {
         Ok(e) => e,
         Err(reason) => {
             let reason = format!("perception failed: {reason}; nothing moved");

@@ -78,6 +78,70 @@ pub fn prepare(scene: &SimScene, workcell: &Workcell, opts: &SceneOptions) -> Re
     Ok(Prepared { world, coverage_before, caught, settled })
 }
 
+/// Frames per second of the shape camera while lifting (the thesis's 10 Hz).
+pub const LIFT_FRAME_RATE: f64 = 10.0;
+
+/// [`prepare`], with `observe(world)` called at [`LIFT_FRAME_RATE`] while the garment is lifted
+/// and then while it hangs (for GarNet's continuous perception), until it returns `true` (a
+/// decision) or `max_hang` seconds of hanging have passed; then the garment settles as in
+/// [`prepare`].
+pub fn prepare_observed(
+    scene: &SimScene,
+    workcell: &Workcell,
+    opts: &SceneOptions,
+    max_hang: f64,
+    observe: &mut dyn FnMut(&World) -> bool,
+) -> Result<Prepared, SimError> {
+    use drape_sim::physics::hold_orientation;
+    use drape_sim::scene::hold_height;
+    opts.validate()?;
+    let spec = GarmentSpec::get(scene.shape, scene.instance)?;
+    let garment = Arc::new(spec.build()?);
+    let segments = Segments::of(&garment);
+    let mut rng =
+        job_rng(scene.seed, &[spec.shape.index() as u64, spec.instance as u64, scene.configuration.get() as u64]);
+    let vertex = segments.grasp_vertex(&garment, scene.configuration, opts.jitter, &mut rng)?;
+    let mut world = drop_crumpled(garment, &workcell.table, opts, &mut rng)?;
+    let coverage_before = world.coverage().ok_or_else(|| SimError::InvalidParameter {
+        name: "workcell".into(),
+        message: "the workcell has no table".into(),
+    })?;
+    let arm = scene.lift_arm;
+    let p = world.positions()[vertex as usize];
+    let z = hold_height(world.garment(), vertex, &workcell.table, opts);
+    world.set_gripper_pose(arm, Isometry3::from_parts(Translation3::new(p.x, p.y, p.z), hold_orientation()))?;
+    let caught = world.close_gripper_on(arm, vertex)?;
+    world.advance(world.settings().close_time)?;
+    // The same path as `grasp_and_hang` (up, then across), in pieces of one camera frame.
+    let step = opts.lift_speed / LIFT_FRAME_RATE;
+    let mut decided = false;
+    for to in [[p.x, p.y, z], [opts.hold[0], opts.hold[1], z]] {
+        loop {
+            let at = world.gripper_pose(arm).translation.vector;
+            let d = drape_robot::nalgebra::Vector3::from(to) - at;
+            let next = if d.norm() <= step { to } else { (at + d * (step / d.norm())).into() };
+            drape_sim::scene::move_gripper(&mut world, arm, next, opts.lift_speed)?;
+            if !decided {
+                decided = observe(&world);
+            }
+            if next == to {
+                break;
+            }
+        }
+    }
+    world.set_settings(opts.settings)?;
+    world.set_extra_damping(opts.settle_damping);
+    let mut hung = 0.0;
+    while !decided && hung < max_hang {
+        world.advance(1.0 / LIFT_FRAME_RATE)?;
+        hung += 1.0 / LIFT_FRAME_RATE;
+        decided = observe(&world);
+    }
+    let settled = world.settle(opts.settle_time, opts.settle_speed, 0.25)?;
+    world.set_extra_damping(0.0);
+    Ok(Prepared { world, coverage_before, caught, settled })
+}
+
 /// The simulated Baxter.
 pub struct SimBackend {
     world: World,

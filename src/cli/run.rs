@@ -6,7 +6,7 @@ use clap::{Args, ValueEnum};
 use drape_compiler::Target;
 use drape_core::{Configuration, Shape};
 use drape_runtime::perception::Source;
-use drape_runtime::run::{RunOptions, RunResult, oracle_evidence, run_sim};
+use drape_runtime::run::{Oracle, Perceiver, RunOptions, RunResult, run_sim};
 use drape_runtime::sim::SimScene;
 use drape_runtime::{Fingerprint, Gates, Library, LoadReport, TraceWriter};
 
@@ -208,10 +208,17 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
              drape-runtime --features ros` (a compiled plan on the fake Baxter)",
         );
     }
+    #[cfg(not(feature = "torch"))]
     if perception == Perception::Models {
         return usage(
-            "--perception models is not wired into `drape run` in this build; use --perception oracle (the \
-             simulator's ground truth, labelled as such) and `drape perception` to train and evaluate GarNet/KCNet",
+            "--perception models needs a drape built with `--features torch` (scripts/setup.d/torch.sh installs \
+             libtorch); this build has no networks: use --perception oracle (the simulator's ground truth, labelled \
+             as such)",
+        );
+    }
+    if perception == Perception::Models && args.models.is_none() {
+        return usage(
+            "--perception models needs --models DIR (DIR/garnet and DIR/kcnet, as `drape perception train --out` writes)",
         );
     }
     let gates = Gates {
@@ -255,9 +262,15 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
         lift_arm,
     };
     let opts = RunOptions { gates, ..RunOptions::default() };
-    let mut oracle = |s: &SimScene, _: &drape_sim::World| Ok(oracle_evidence(s));
-    let result = match run_sim(&scene, &lib, &target.robot, &target.workcell, Source::Oracle, &mut oracle, &opts, trace)
-    {
+    let mut perceiver: Box<dyn Perceiver> = match (perception, &args.models) {
+        #[cfg(feature = "torch")]
+        (Perception::Models, Some(dir)) => match drape_runtime::models::ModelPerceiver::load(dir, args.seed) {
+            Ok(m) => Box::new(m),
+            Err(e) => return usage(e),
+        },
+        _ => Box::new(Oracle),
+    };
+    let result = match run_sim(&scene, &lib, &target.robot, &target.workcell, perceiver.as_mut(), &opts, trace) {
         Ok(r) => r,
         Err(e) => return usage(e),
     };
@@ -281,14 +294,16 @@ fn print_human(r: &RunResult, lib: &Library, load: &LoadReport, origin: &str, pa
     let rep = &r.report;
     let or = |o: &Option<String>| o.clone().unwrap_or_else(|| "-".into());
     println!("drape run on the {} backend", rep.backend);
-    println!("  perception     {}", Source::Oracle.label());
+    let source = if rep.perception == "oracle" { Source::Oracle } else { Source::Models };
+    let tag = format!("[{}]", source.name());
+    println!("  perception     {}", source.label());
     println!("  scene          {}", r.scene);
     println!("  plans          {} plans ({origin}); {} of 50 pairs have none", load.loaded.len(), load.missing.len());
     for rej in &load.rejected {
         println!("                 refused {}: {}", rej.path.display(), rej.reason);
     }
-    println!("  shape          {} [oracle]", or(&rep.shape));
-    println!("  configuration  {} [oracle]", rep.configuration.map_or("-".into(), |c| c.to_string()));
+    println!("  shape          {} {tag}", or(&rep.shape));
+    println!("  configuration  {} {tag}", rep.configuration.map_or("-".into(), |c| c.to_string()));
     let plan = rep.plan.as_ref().and_then(|p| p.parse().ok()).and_then(|id| lib.get(id));
     match plan {
         Some(p) => println!(
@@ -312,8 +327,11 @@ fn print_human(r: &RunResult, lib: &Library, load: &LoadReport, origin: &str, pa
     println!("  coverage       {} before, {} after", pct(rep.coverage_before), pct(rep.coverage_after));
     println!("  duration       {:.1} s robot time ({:.1} s wall, simulation included)", rep.duration_s, r.wall_s);
     println!("  trace          {}", path.display());
-    println!(
-        "note: shape and configuration are the simulator's ground truth (--perception oracle), not a perception result; \
-         GarNet/KCNet models are trained with `drape perception train` (--features torch)"
-    );
+    if source == Source::Oracle {
+        println!(
+            "note: shape and configuration are the simulator's ground truth (--perception oracle), not a perception \
+             result; with trained models: `drape run --perception models --models DIR` (DIR/garnet, DIR/kcnet from \
+             `drape perception train --out`, a drape built with --features torch)"
+        );
+    }
 }
