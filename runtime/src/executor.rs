@@ -455,9 +455,9 @@ impl<'a> Executor<'a> {
                 (c, nearest, cloud.len(), garment.len())
             }
         };
-        let (shifted, seed_correction, max_seed) =
-            finetune::shift(self.plan, slot, correction, self.robot, &self.opts.fine_tune).map_err(fail)?;
-        for (place, trajectory) in shifted {
+        let shifted = finetune::shift(self.plan, slot, correction, self.robot, &self.opts.fine_tune).map_err(fail)?;
+        let (seed_correction, max_seed) = (shifted.seed_correction, shifted.max_seed_distance);
+        for (place, trajectory) in shifted.trajectories {
             self.corrected.insert(place, Approved { trajectory, origin: Origin::FineTune });
         }
         let record = Correction {

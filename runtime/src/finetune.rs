@@ -227,7 +227,7 @@ pub fn shift(
     correction: [f64; 3],
     robot: &Robot,
     opts: &FineTuneOptions,
-) -> Result<(Vec<((usize, usize), Trajectory)>, [f64; 3], f64), FineTuneError> {
+) -> Result<Shifted, FineTuneError> {
     if !slot.envelope.contains(correction) {
         return Err(FineTuneError::OutsideEnvelope { slot: slot.id, correction, envelope: slot.envelope });
     }
@@ -301,5 +301,16 @@ pub fn shift(
         }
         out.push(((s, a), shifted));
     }
-    Ok((out, sample.correction, worst))
+    Ok(Shifted { trajectories: out, seed_correction: sample.correction, max_seed_distance: worst })
+}
+
+/// A slot's trajectories after [`shift`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Shifted {
+    /// Each tagged trajectory, by (step, action) in the plan, shifted and re-solved.
+    pub trajectories: Vec<((usize, usize), Trajectory)>,
+    /// The verified sample the IK was seeded from.
+    pub seed_correction: [f64; 3],
+    /// Largest joint distance of a re-solved waypoint from its seed, radians.
+    pub max_seed_distance: f64,
 }
