@@ -324,7 +324,8 @@ fn print_human(r: &RunResult, lib: &Library, load: &LoadReport, origin: &str, pa
     }
     println!("  outcome        {outcome}");
     let pct = |c: Option<f64>| c.map_or("-".into(), |c| format!("{:.1}%", 100.0 * c));
-    println!("  coverage       {} before, {} after", pct(rep.coverage_before), pct(rep.coverage_after));
+    let held = if rep.outcome == "completed" { "" } else { " (the run stopped: the garment is still held)" };
+    println!("  coverage       {} before, {} after{held}", pct(rep.coverage_before), pct(rep.coverage_after));
     println!("  duration       {:.1} s robot time ({:.1} s wall, simulation included)", rep.duration_s, r.wall_s);
     println!("  trace          {}", path.display());
     if source == Source::Oracle {
