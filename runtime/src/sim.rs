@@ -40,8 +40,8 @@ impl std::fmt::Display for SimScene {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "simulated {} #{} in configuration {}, seed {}",
-            self.shape, self.instance, self.configuration, self.seed
+            "simulated {} #{} in configuration {}, seed {}, lifted by the {} arm",
+            self.shape, self.instance, self.configuration, self.seed, self.lift_arm
         )
     }
 }
