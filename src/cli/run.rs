@@ -32,6 +32,15 @@ pub enum Perception {
     Models,
 }
 
+/// How fine-tune slots are taken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum FineTune {
+    /// From the point cloud, inside the verified envelope.
+    Measure,
+    /// At the designed points (zero correction), traced as notes.
+    Designed,
+}
+
 /// Perceive, bind, fine-tune, execute, report.
 #[derive(Debug, Args)]
 pub struct RunArgs {
@@ -78,6 +87,10 @@ pub struct RunArgs {
     /// Let KCNet's answer range over all 50 classes instead of the predicted shape's ten.
     #[arg(long)]
     no_shape_restriction: bool,
+    /// Fine-tune slots: measure the garment (default), or grasp at the designed points (the
+    /// slot's verified centre; for diagnosing strategies).
+    #[arg(long, value_enum, default_value_t = FineTune::Measure)]
+    fine_tune: FineTune,
     /// `--backend csv`: where the CSV goes (default: beside the trace, `.csv`).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -261,7 +274,10 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
         seed: args.seed,
         lift_arm,
     };
-    let opts = RunOptions { gates, ..RunOptions::default() };
+    let mut opts = RunOptions { gates, ..RunOptions::default() };
+    if args.fine_tune == FineTune::Designed {
+        opts.executor.fine_tune_mode = drape_runtime::FineTuneMode::Designed;
+    }
     let mut perceiver: Box<dyn Perceiver> = match (perception, &args.models) {
         #[cfg(feature = "torch")]
         (Perception::Models, Some(dir)) => match drape_runtime::models::ModelPerceiver::load(dir, args.seed) {
