@@ -10,10 +10,12 @@ mod explain;
 mod export;
 mod fmt;
 mod import;
+mod perception;
 mod render;
 mod robot;
+mod run;
 mod sim;
-mod perception;
+mod trace;
 
 /// How results and diagnostics are printed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -69,6 +71,10 @@ enum Command {
     Explain(explain::ExplainArgs),
     /// GarNet and KCNet: GSM decision rule, preprocessing, training, evaluation.
     Perception(perception::PerceptionArgs),
+    /// Run the full pipeline: perceive, bind a plan, fine-tune, execute, report (simulator by default).
+    Run(run::RunArgs),
+    /// Run traces: `drape trace show FILE`.
+    Trace(trace::TraceArgs),
     /// Compile strategies to reachability-checked plans (one `<shape>-<n>.plan.ron` each).
     Compile(compile::CompileArgs),
     /// Import the thesis authors' CSV strategies (`thesis-csv`) as a strategy file.
@@ -95,6 +101,8 @@ pub fn main() -> ExitCode {
         Command::Fmt(args) => fmt::run(args, cli.format),
         Command::Explain(args) => explain::run(args, cli.format),
         Command::Perception(args) => perception::run(args, cli.format),
+        Command::Run(args) => run::run(args, cli.format),
+        Command::Trace(args) => trace::run(args, cli.format),
         Command::Compile(args) => compile::run(args, cli.format),
         Command::Import(args) => import::run(args, cli.format),
         Command::Export(args) => export::run(args, cli.format),
