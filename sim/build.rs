@@ -1,0 +1,13 @@
+//! With the `torch` feature, puts libtorch's folder on the rpath of this crate's test
+//! binaries, so that they start without `LD_LIBRARY_PATH` (tch does not do it: its known issue).
+//! `DEP_TCH_LIBTORCH_LIB` comes from the `torch-sys` build script (`links = "tch"`).
+
+fn main() {
+    println!("cargo:rerun-if-env-changed=DEP_TCH_LIBTORCH_LIB");
+    if std::env::var_os("CARGO_FEATURE_TORCH").is_none() {
+        return;
+    }
+    if let Some(lib) = std::env::var_os("DEP_TCH_LIBTORCH_LIB") {
+        println!("cargo:rustc-link-arg=-Wl,-rpath,{}", lib.to_string_lossy());
+    }
+}
