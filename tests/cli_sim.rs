@@ -110,3 +110,28 @@ fn bad_input_is_a_usage_error_not_a_panic() {
     assert_eq!(code, 2);
     assert!(stderr.contains("GripperScript"), "{stderr}");
 }
+
+#[test]
+fn sim_run_executes_a_compiled_plan_and_reports_coverage() {
+    let dir = tempfile::tempdir().unwrap();
+    let strategies = concat!(env!("CARGO_MANIFEST_DIR"), "/strategies");
+    let plans = dir.path().join("plans");
+    let (code, _, stderr) = drape(&["compile", strategies, "-o", plans.to_str().unwrap()]);
+    assert_eq!(code, 0, "{stderr}");
+    let plan = plans.join("towel-3.plan.ron");
+    let trace = dir.path().join("run.jsonl");
+    let (code, stdout, stderr) =
+        drape(&["sim", "run", plan.to_str().unwrap(), "--trace", trace.to_str().unwrap(), "--format", "json"]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!((v["backend"].as_str(), v["perception"].as_str()), (Some("sim"), Some("oracle")));
+    assert_eq!((v["shape"].as_str(), v["configuration"].as_u64()), (Some("towel"), Some(3)));
+    assert_eq!(v["outcome"], "completed", "{stdout}");
+    let after = v["coverage_after"].as_f64().unwrap();
+    assert!(after > 0.0 && after <= 1.0, "{stdout}");
+    assert!(trace.is_file());
+    // A plan that is not there is a usage error, not a panic.
+    let (code, _, stderr) = drape(&["sim", "run", dir.path().join("none.plan.ron").to_str().unwrap()]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("none.plan.ron"), "{stderr}");
+}

@@ -43,6 +43,8 @@ fn trained_garnet() -> GarNetModel {
     GarNetModel::from_trained(vs, net, card)
 }
 
+/// Drawn from libtorch's one global generator, which the other tests (threads) reseed: draw it
+/// once per test and reuse it.
 fn input() -> Tensor {
     tch::manual_seed(5);
     Tensor::rand([3, 1, 64, 64], (Kind::Float, Device::Cpu))
@@ -56,22 +58,23 @@ fn max_diff(a: &Tensor, b: &Tensor) -> f64 {
 fn garnet_round_trip() {
     let dir = tempfile::tempdir().unwrap();
     let mut m = trained_garnet();
-    let want = m.forward(&input()).unwrap();
+    let x = input();
+    let want = m.forward(&x).unwrap();
     // The folded inference path equals the plain eval-mode network.
     let (net, _) = m.native().unwrap();
-    let plain = tch::no_grad(|| net.forward_t(&input(), false));
+    let plain = tch::no_grad(|| net.forward_t(&x, false));
     assert!(max_diff(&want, &plain) < 1e-4, "{}", max_diff(&want, &plain));
     let card = m.save(dir.path()).unwrap().clone();
     assert!(card.weights.sha256.len() == 64 && card.weights.bytes > 0);
     let mut back = GarNetModel::load(dir.path(), Device::Cpu).unwrap();
     assert_eq!(back.card(), &card);
-    assert_eq!(max_diff(&want, &back.forward(&input()).unwrap()), 0.0);
+    assert_eq!(max_diff(&want, &back.forward(&x).unwrap()), 0.0);
     // bfloat16 + channels-last inference stays close; float32 again is exact.
     back.set_inference(Kind::BFloat16, true);
     let scale = want.abs().max().double_value(&[]);
-    assert!(max_diff(&want, &back.forward(&input()).unwrap()) < 0.05 * scale.max(1e-6));
+    assert!(max_diff(&want, &back.forward(&x).unwrap()) < 0.05 * scale.max(1e-6));
     back.set_inference(Kind::Float, false);
-    assert_eq!(max_diff(&want, &back.forward(&input()).unwrap()), 0.0);
+    assert_eq!(max_diff(&want, &back.forward(&x).unwrap()), 0.0);
     // Continuous perception comes with the card's regions.
     let mut seen = back.perception().unwrap();
     for _ in 0..25 {

@@ -65,7 +65,8 @@ pub struct RunArgs {
     /// Seed of the simulated drop, grasp and camera noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Compiled plans (`*.plan.ron`) to use instead of compiling the strategy library.
+    /// Compiled plans (a `*.plan.ron` file, or a folder of them) to use instead of compiling the
+    /// strategy library.
     #[arg(long)]
     plans: Option<PathBuf>,
     /// The strategy library to compile on start (default: `strategies/` of this repository).
@@ -180,6 +181,42 @@ fn usage(message: impl std::fmt::Display) -> Exit {
     Exit::Usage
 }
 
+/// `drape sim run PLAN`: executes one compiled plan on a simulated garment of the plan's shape,
+/// hanging in the plan's configuration, with the simulator's ground truth as perception.
+pub(crate) fn sim_run(
+    plan: PathBuf,
+    instance: u8,
+    seed: u64,
+    workcell: Option<PathBuf>,
+    trace: Option<PathBuf>,
+    format: Format,
+) -> Exit {
+    let id = match drape_compiler::plan::Plan::load(&plan) {
+        Ok(p) => p.header.strategy,
+        Err(e) => return usage(e),
+    };
+    let gates = Gates::default();
+    let args = RunArgs {
+        backend: Backend::Sim,
+        perception: Some(Perception::Oracle),
+        models: None,
+        shape: id.shape,
+        instance,
+        configuration: id.configuration,
+        seed,
+        plans: Some(plan),
+        strategies: None,
+        workcell,
+        trace,
+        min_vote_share: gates.min_vote_share,
+        min_configuration_probability: gates.min_configuration_probability,
+        no_shape_restriction: false,
+        fine_tune: FineTune::Measure,
+        out: None,
+    };
+    run(args, format)
+}
+
 /// The strategy folder of the repository the current directory is in.
 fn default_strategies() -> Option<PathBuf> {
     let cwd = std::env::current_dir().ok()?;
@@ -188,6 +225,11 @@ fn default_strategies() -> Option<PathBuf> {
 
 fn library(args: &RunArgs, target: &Target) -> Result<(Library, LoadReport, String), Exit> {
     if let Some(dir) = &args.plans {
+        if dir.is_file() {
+            let plan = drape_compiler::plan::Plan::load(dir).map_err(usage)?;
+            let (lib, report) = Library::from_plans([(dir.clone(), plan)], &Fingerprint::of(target));
+            return Ok((lib, report, format!("plan {}", dir.display())));
+        }
         let (lib, report) = Library::load_dir(dir, &Fingerprint::of(target)).map_err(usage)?;
         return Ok((lib, report, format!("plans from {}", dir.display())));
     }

@@ -25,6 +25,21 @@ pub struct SimArgs {
 
 #[derive(Debug, Subcommand)]
 enum SimCommand {
+    /// Execute a compiled plan on a simulated garment of its shape, hanging in its configuration;
+    /// prints the coverage before and after (`drape run` with the simulator's ground truth).
+    Run {
+        /// The plan (`<shape>-<n>.plan.ron`, from `drape compile`).
+        plan: PathBuf,
+        /// Garment instance 1..=4.
+        #[arg(long, default_value_t = 1)]
+        instance: u8,
+        /// Seed of the drop, grasp and camera noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Where the run trace goes (a file, or a folder for a fresh `run-*.jsonl`).
+        #[arg(long)]
+        trace: Option<PathBuf>,
+    },
     /// The ten grasp segments of a shape on the flat garment (thesis Fig. 6.4).
     Segments {
         /// Garment shape.
@@ -223,15 +238,24 @@ pub fn run(args: SimArgs, format: Format) -> Exit {
         },
         None => Workcell::default_lab(),
     };
-    match run_command(args.command, format, &workcell) {
+    match run_command(args.command, format, &workcell, args.workcell.as_deref()) {
         Ok(exit) => exit,
         Err(e) => fail(e),
     }
 }
 
-fn run_command(command: SimCommand, format: Format, workcell: &Workcell) -> Result<Exit, SimError> {
+fn run_command(
+    command: SimCommand,
+    format: Format,
+    workcell: &Workcell,
+    workcell_path: Option<&std::path::Path>,
+) -> Result<Exit, SimError> {
     let json = format == Format::Json;
     match command {
+        // The plan's workcell is the one it was compiled against, found as `drape run` finds it.
+        SimCommand::Run { plan, instance, seed, trace } => {
+            Ok(super::run::sim_run(plan, instance, seed, workcell_path.map(Into::into), trace, format))
+        }
         SimCommand::Segments { shape, instance } => {
             let garment = GarmentSpec::get(shape, instance)?.build()?;
             let segments = Segments::of(&garment);
