@@ -45,32 +45,7 @@ pub struct SourceRef {
     pub span: Span,
 }
 
-/// One value per arm.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct PerArm<T> {
-    /// The left arm's.
-    pub left: T,
-    /// The right arm's.
-    pub right: T,
-}
-
-impl<T> PerArm<T> {
-    /// The value for `arm`.
-    pub fn get(&self, arm: Arm) -> &T {
-        match arm {
-            Arm::Left => &self.left,
-            Arm::Right => &self.right,
-        }
-    }
-
-    /// Mutable access for `arm`.
-    pub fn get_mut(&mut self, arm: Arm) -> &mut T {
-        match arm {
-            Arm::Left => &mut self.left,
-            Arm::Right => &mut self.right,
-        }
-    }
-}
+pub use crate::plan::PerArm;
 
 /// A strategy that passed every front-end check.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -58,10 +58,9 @@ pub struct Prepared {
     pub settled: bool,
 }
 
-/// Drops the garment crumpled, measures its coverage, grasps it in its configuration's segment
-/// with the lift arm's gripper, lifts it and lets it settle (the same scene as `drape_sim::hang` for
-/// the same seed).
-pub fn prepare(scene: &SimScene, workcell: &Workcell, opts: &SceneOptions) -> Result<Prepared, SimError> {
+/// The scene up to the grasp: the garment dropped crumpled, its coverage, and the vertex of its
+/// configuration's segment the lift arm will grasp (seeded as `drape_sim::hang`).
+fn drop_scene(scene: &SimScene, workcell: &Workcell, opts: &SceneOptions) -> Result<(World, u32, Coverage), SimError> {
     opts.validate()?;
     let spec = GarmentSpec::get(scene.shape, scene.instance)?;
     let garment = Arc::new(spec.build()?);
@@ -69,11 +68,19 @@ pub fn prepare(scene: &SimScene, workcell: &Workcell, opts: &SceneOptions) -> Re
     let mut rng =
         job_rng(scene.seed, &[spec.shape.index() as u64, spec.instance as u64, scene.configuration.get() as u64]);
     let vertex = segments.grasp_vertex(&garment, scene.configuration, opts.jitter, &mut rng)?;
-    let mut world = drop_crumpled(garment, &workcell.table, opts, &mut rng)?;
+    let world = drop_crumpled(garment, &workcell.table, opts, &mut rng)?;
     let coverage_before = world.coverage().ok_or_else(|| SimError::InvalidParameter {
         name: "workcell".into(),
         message: "the workcell has no table".into(),
     })?;
+    Ok((world, vertex, coverage_before))
+}
+
+/// Drops the garment crumpled, measures its coverage, grasps it in its configuration's segment
+/// with the lift arm's gripper, lifts it and lets it settle (the same scene as `drape_sim::hang` for
+/// the same seed).
+pub fn prepare(scene: &SimScene, workcell: &Workcell, opts: &SceneOptions) -> Result<Prepared, SimError> {
+    let (mut world, vertex, coverage_before) = drop_scene(scene, workcell, opts)?;
     let (caught, settled) = grasp_and_hang(&mut world, scene.lift_arm, vertex, opts)?;
     Ok(Prepared { world, coverage_before, caught, settled })
 }
@@ -94,18 +101,7 @@ pub fn prepare_observed(
 ) -> Result<Prepared, SimError> {
     use drape_sim::physics::hold_orientation;
     use drape_sim::scene::hold_height;
-    opts.validate()?;
-    let spec = GarmentSpec::get(scene.shape, scene.instance)?;
-    let garment = Arc::new(spec.build()?);
-    let segments = Segments::of(&garment);
-    let mut rng =
-        job_rng(scene.seed, &[spec.shape.index() as u64, spec.instance as u64, scene.configuration.get() as u64]);
-    let vertex = segments.grasp_vertex(&garment, scene.configuration, opts.jitter, &mut rng)?;
-    let mut world = drop_crumpled(garment, &workcell.table, opts, &mut rng)?;
-    let coverage_before = world.coverage().ok_or_else(|| SimError::InvalidParameter {
-        name: "workcell".into(),
-        message: "the workcell has no table".into(),
-    })?;
+    let (mut world, vertex, coverage_before) = drop_scene(scene, workcell, opts)?;
     let arm = scene.lift_arm;
     let p = world.positions()[vertex as usize];
     let z = hold_height(world.garment(), vertex, &workcell.table, opts);
