@@ -6,6 +6,7 @@ pub mod baxter;
 pub mod camera;
 pub mod coverage;
 pub mod dataset;
+pub mod design;
 mod error;
 pub mod flatten;
 pub mod garment;
@@ -13,7 +14,7 @@ pub mod physics;
 pub mod scene;
 pub mod segments;
 
-pub use atlas::{Atlas, AtlasOptions, hanging_atlas};
+pub use atlas::{Atlas, AtlasOptions, Corner, Hold, SegmentCount, atlas_of, hanging_atlas};
 pub use error::SimError;
 pub use garment::{Dimensions, Fabric, GarmentMesh, GarmentSpec, Layer};
 pub use physics::{SimSettings, World};
