@@ -135,3 +135,116 @@ fn sim_run_executes_a_compiled_plan_and_reports_coverage() {
     assert_eq!(code, 2, "{stderr}");
     assert!(stderr.contains("none.plan.ron"), "{stderr}");
 }
+
+/// `drape sim design` measures the atlas, writes a strategy per configuration that `drape check`
+/// proves reachable, keeps what exists, and re-renders saved drafts without simulating.
+#[test]
+fn design_drafts_strategies_that_check() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = dir.path();
+    let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("strategies");
+    for f in ["common.drape", "workcell.ron"] {
+        std::fs::copy(repo.join(f), lib.join(f)).unwrap();
+    }
+    let json = lib.join("drafts.json");
+    // The library's own draft of towel/9 (the four instances, seed 1): deterministic.
+    let (code, stdout, stderr) =
+        drape(&["sim", "design", "--shape", "towel", "--configuration", "9", "--format", "json"]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stderr.contains("atlas towel/9 (bottom-left)"), "progress is reported: {stderr}");
+    std::fs::write(&json, &stdout).unwrap();
+    let drafts: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let d = &drafts[0];
+    assert_eq!(d["configuration"], 9);
+    assert_eq!(d["runs"], 4);
+    // Hanging by the bottom-left segment, the lowest point is a far corner, well below the gripper.
+    let second = d["second"][0].as_str().unwrap();
+    assert!(second.starts_with("top-"), "{d}");
+    assert!(d["lowest"]["mean"][2].as_f64().unwrap() < -0.3, "{d}");
+    // The third grasp is the other end of the same edge: the towel's width apart.
+    assert_eq!(d["third"].as_str().unwrap(), if second == "top-left" { "top-right" } else { "top-left" });
+    assert!((d["span"].as_f64().unwrap() - 0.40).abs() < 0.05, "{d}");
+
+    let lib_arg = lib.to_str().unwrap();
+    let json_arg = json.to_str().unwrap();
+    let (code, stdout, stderr) =
+        drape(&["sim", "design", "--shape", "towel", "--configuration", "9", "--drafts", json_arg, "--out", lib_arg]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("towel/9.drape"), "{stdout}");
+    let text = std::fs::read_to_string(lib.join("towel/9.drape")).unwrap();
+    assert!(text.contains("strategy towel/9 {") && text.contains("do lay_flat"), "{text}");
+    assert!(text.lines().all(|l| l.len() <= 100), "{text}");
+    let (code, _, stderr) = drape(&["check", lib_arg]);
+    assert_eq!(code, 0, "the draft passes the kinematic check:\n{stderr}\n{text}");
+
+    // An existing strategy is kept unless --force.
+    std::fs::write(lib.join("towel/9.drape"), "// mine\n").unwrap();
+    let (code, _, stderr) =
+        drape(&["sim", "design", "--shape", "towel", "--configuration", "9", "--drafts", json_arg, "--out", lib_arg]);
+    assert_eq!(code, 0);
+    assert!(stderr.contains("kept"), "{stderr}");
+    assert_eq!(std::fs::read_to_string(lib.join("towel/9.drape")).unwrap(), "// mine\n");
+    let (code, _, _) = drape(&[
+        "sim",
+        "design",
+        "--shape",
+        "towel",
+        "--configuration",
+        "9",
+        "--drafts",
+        json_arg,
+        "--out",
+        lib_arg,
+        "--force",
+    ]);
+    assert_eq!(code, 0);
+    assert!(std::fs::read_to_string(lib.join("towel/9.drape")).unwrap().contains("strategy towel/9"));
+
+    // A draft that no variant makes reachable (its lowest point 2 m in front of the gripper) is not
+    // written over a strategy that exists, even with --force; --keep-failing writes it to edit.
+    let mut far = drafts.clone();
+    far[0]["lowest"]["mean"][0] = serde_json::json!(2.0);
+    let far_json = lib.join("far.json");
+    std::fs::write(&far_json, far.to_string()).unwrap();
+    let far_arg = far_json.to_str().unwrap();
+    std::fs::write(lib.join("towel/9.drape"), "// mine\n").unwrap();
+    let (code, stdout, _) = drape(&[
+        "sim",
+        "design",
+        "--shape",
+        "towel",
+        "--configuration",
+        "9",
+        "--drafts",
+        far_arg,
+        "--out",
+        lib_arg,
+        "--force",
+    ]);
+    assert_eq!(code, 1, "{stdout}");
+    assert!(stdout.contains("not written") && stdout.contains("max_stretch"), "{stdout}");
+    assert_eq!(std::fs::read_to_string(lib.join("towel/9.drape")).unwrap(), "// mine\n");
+    let (code, stdout, _) = drape(&[
+        "sim",
+        "design",
+        "--shape",
+        "towel",
+        "--configuration",
+        "9",
+        "--drafts",
+        far_arg,
+        "--out",
+        lib_arg,
+        "--force",
+        "--keep-failing",
+    ]);
+    assert_eq!(code, 1);
+    assert!(stdout.contains("FAILS the check"), "{stdout}");
+    assert!(std::fs::read_to_string(lib.join("towel/9.drape")).unwrap().contains("right + (200 cm"));
+
+    // A file that is not a drafts file is a clear error.
+    let (code, _, stderr) =
+        drape(&["sim", "design", "--shape", "towel", "--drafts", lib.join("common.drape").to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("not a `drape sim design --format json` file"), "{stderr}");
+}

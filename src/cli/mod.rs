@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 mod check;
 mod compile;
+mod design;
 mod explain;
 mod export;
 mod fmt;

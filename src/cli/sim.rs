@@ -70,6 +70,41 @@ enum SimCommand {
         #[arg(long, default_value_t = 0)]
         threads: usize,
     },
+    /// Draft strategies from the hanging atlas: regrasp the lowest point, grasp its mirror partner,
+    /// stretch, lay flat; the measured offsets and their spread are in the drafts' comments.
+    Design {
+        /// Garment shape.
+        #[arg(long)]
+        shape: Shape,
+        /// Known configurations to draft (default: all ten).
+        #[arg(long, value_delimiter = ',')]
+        configuration: Vec<Configuration>,
+        /// Strategy library folder: drafts go to `<out>/<shape>/<n>.drape`; without it they are printed.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Overwrite strategies that exist.
+        #[arg(long)]
+        force: bool,
+        /// Also write drafts that fail the kinematic check (with the first variant tried), to edit.
+        #[arg(long)]
+        keep_failing: bool,
+        /// Write the drafts of a file that `drape sim design --format json` wrote, instead of
+        /// simulating again.
+        #[arg(long)]
+        drafts: Option<PathBuf>,
+        /// Instances to average over.
+        #[arg(long, value_delimiter = ',', default_values_t = [1u8, 2, 3, 4])]
+        instances: Vec<u8>,
+        /// Runs per instance.
+        #[arg(long, default_value_t = 1)]
+        seeds: u32,
+        /// First seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Worker threads (0 = all cores).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+    },
     /// Drop a garment, grasp it in a segment, lift it and let it settle.
     Hang {
         /// Garment shape.
@@ -291,7 +326,7 @@ fn run_command(
                 atlas.settled,
                 atlas.instances.len() * atlas.seeds as usize
             );
-            for p in std::iter::once(&atlas.lowest).chain(&atlas.points) {
+            for p in std::iter::once(&atlas.lowest).chain(&atlas.points).chain(&atlas.corners) {
                 let conf = p.segment.map_or("-".to_string(), |c| c.to_string());
                 out!(
                     "{:>3} {:<16} x {:+.3} ± {:.3}  y {:+.3} ± {:.3}  z {:+.3} ± {:.3}  (distance {:.3})",
@@ -306,7 +341,91 @@ fn run_command(
                     p.distance
                 );
             }
+            let near: Vec<String> =
+                atlas.lowest_near.iter().map(|c| format!("{} {} ({})", c.segment, c.name, c.runs)).collect();
+            out!("lowest point in segment: {} (runs)", near.join(", "));
+            let corners: Vec<String> = atlas.lowest_corner.iter().map(|(c, n)| format!("{} ({n})", c.name())).collect();
+            out!("lowest point nearest corner: {}", corners.join(", "));
             Ok(Exit::Ok)
+        }
+        SimCommand::Design {
+            shape,
+            configuration,
+            out,
+            force,
+            keep_failing,
+            drafts,
+            instances,
+            seeds,
+            seed,
+            threads,
+        } => {
+            let configurations: Vec<Configuration> =
+                if configuration.is_empty() { Configuration::all().collect() } else { configuration };
+            let drafts: Vec<drape_sim::design::Draft> = match drafts {
+                Some(path) => {
+                    let text =
+                        std::fs::read_to_string(&path).map_err(|source| SimError::Io { path: path.clone(), source })?;
+                    let all: Vec<drape_sim::design::Draft> =
+                        serde_json::from_str(&text).map_err(|e| SimError::InvalidParameter {
+                            name: "drafts".into(),
+                            message: format!("{}: not a `drape sim design --format json` file: {e}", path.display()),
+                        })?;
+                    all.into_iter().filter(|d| d.shape == shape && configurations.contains(&d.configuration)).collect()
+                }
+                None => {
+                    let opts = AtlasOptions { instances, seeds, seed, threads, ..AtlasOptions::default() };
+                    drape_sim::design::draft_strategies(shape, &configurations, workcell, &opts, &mut |line| {
+                        eprintln!("  {line}")
+                    })?
+                }
+            };
+            if json {
+                return Ok(print_json(&drafts));
+            }
+            let Some(dir) = out else {
+                for d in &drafts {
+                    out!("{}", super::design::render(d, super::design::Variant::FIRST));
+                }
+                return Ok(Exit::Ok);
+            };
+            let target = match drape_compiler::Target::for_paths(std::slice::from_ref(&dir)) {
+                Ok(t) => t,
+                Err(e) => return Err(SimError::InvalidParameter { name: "out".into(), message: e.to_string() }),
+            };
+            let mut failed = 0;
+            for d in &drafts {
+                let path = dir.join(shape.to_string()).join(format!("{}.drape", d.configuration));
+                if path.exists() && !force {
+                    eprintln!("kept {} (it exists; --force overwrites)", path.display());
+                    continue;
+                }
+                let w = super::design::write_checked(d, &dir, &target, keep_failing)
+                    .map_err(|source| SimError::Io { path: path.clone(), source })?;
+                match (w.passed_with, w.error) {
+                    (Some(v), _) => out!(
+                        "wrote {} (passes the check: {:?} grasps from z = {:.0} cm, corrections up to {:.0} cm, stretch {:.0}% of the span)",
+                        w.path.display(),
+                        v.approach,
+                        v.min_z * 100.0,
+                        v.cap * 100.0,
+                        v.stretch * 100.0
+                    ),
+                    (None, e) => {
+                        failed += 1;
+                        let e = e.unwrap_or_default();
+                        if keep_failing {
+                            out!("wrote {} (FAILS the check: {e}; edit it)", w.path.display());
+                        } else {
+                            out!(
+                                "not written: {} fails the check with every variant ({e}); --keep-failing writes it to edit",
+                                w.path.display()
+                            );
+                        }
+                    }
+                }
+            }
+            Ok(if failed > 0 { Exit::Diagnostics } else { Exit::Ok })
         }
         SimCommand::Hang { shape, configuration, instance, seed, depth_png, mask_png, no_noise } => {
             let spec = GarmentSpec::get(shape, instance)?;
