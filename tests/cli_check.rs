@@ -117,7 +117,13 @@ fn require_complete_lists_the_missing_pairs() {
     let d = &v["diagnostics"][0];
     assert_eq!(d["code"], "E0309");
     assert!(d["file"].is_null());
-    assert!(d["message"].as_str().unwrap().contains("45 of the 50 pairs: jeans/1, jeans/3"));
+    let have = drape_core::StrategyId::all()
+        .filter(|id| repo().join(format!("strategies/{}/{}.drape", id.shape, id.configuration)).exists())
+        .count();
+    assert!(have < 50, "the library is complete: this test needs a pair without a strategy");
+    let message = d["message"].as_str().unwrap();
+    assert!(message.contains(&format!("{} of the 50 pairs: ", 50 - have)), "{message}");
+    assert!(message.contains("jeans/1, jeans/3"), "{message}");
 }
 
 /// Binary, truncated and otherwise hostile files give diagnostics and exit 1, never a panic (101).

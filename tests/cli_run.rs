@@ -97,8 +97,24 @@ fn the_human_report_names_everything_and_labels_the_oracle() {
 #[test]
 fn refusals_and_bad_options_move_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    // A pair with no strategy: refused, exit 3, the reason says what to write.
-    let o = drape(&["run", "--format", "json", "--configuration", "7", "--trace", dir.path().to_str().unwrap()]);
+    // A pair with no strategy: refused, exit 3, the reason says what to write. (A library of towel/3
+    // alone, so that the test holds however complete strategies/ becomes.)
+    let lib = dir.path().join("lib");
+    std::fs::create_dir_all(lib.join("towel")).unwrap();
+    for f in ["common.drape", "workcell.ron", "towel/3.drape"] {
+        std::fs::copy(repo().join("strategies").join(f), lib.join(f)).unwrap();
+    }
+    let o = drape(&[
+        "run",
+        "--format",
+        "json",
+        "--strategies",
+        lib.to_str().unwrap(),
+        "--configuration",
+        "7",
+        "--trace",
+        dir.path().to_str().unwrap(),
+    ]);
     assert_eq!(code(&o), 3, "{}", text(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["outcome"], "refused");

@@ -1,6 +1,7 @@
 //! `cargo bench -p drape-compiler --bench kinematics`: `drape check` with the kinematic checks
 //! (front end, lowering, IK, collisions, envelopes) on the repository's strategies and on a
-//! library of 50 strategies (the five examples, each under all ten configuration numbers).
+//! library of 50 (the repository's, with copies of a strategy of the same shape for the pairs it
+//! does not have yet).
 //! Prints the median wall time and where the time goes; asserts nothing about time.
 
 use std::path::{Path, PathBuf};
@@ -8,19 +9,31 @@ use std::time::Instant;
 
 use drape_compiler::{MemoryLoader, Options, Stats, Target, check_with, compile_report};
 
-fn library(copies: u8) -> MemoryLoader {
+/// The repository's library; with `fill`, every pair it has no strategy for gets a copy of one of
+/// the same shape, renamed, so that all 50 pairs are checked.
+fn library(fill: bool) -> (MemoryLoader, usize) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../strategies");
     let mut files = MemoryLoader::new();
     files.insert("lib/common.drape", std::fs::read_to_string(root.join("common.drape")).expect("common.drape"));
-    for (shape, n) in [("jeans", 2), ("shirt", 5), ("sweater", 8), ("towel", 3), ("tshirt", 1)] {
-        let text = std::fs::read_to_string(root.join(format!("{shape}/{n}.drape"))).expect("an example");
-        for c in 1..=copies {
-            let c = if copies == 1 { n } else { c };
-            let variant = text.replace(&format!("strategy {shape}/{n} "), &format!("strategy {shape}/{c} "));
-            files.insert(format!("lib/{shape}/{c}.drape"), variant);
+    let mut count = 0;
+    for shape in ["jeans", "shirt", "sweater", "towel", "tshirt"] {
+        let have: Vec<(u8, String)> = (1..=10u8)
+            .filter_map(|n| std::fs::read_to_string(root.join(format!("{shape}/{n}.drape"))).ok().map(|t| (n, t)))
+            .collect();
+        let (first, text) = have.first().cloned().expect("every shape has a strategy");
+        for c in 1..=10u8 {
+            match have.iter().find(|(n, _)| *n == c) {
+                Some((_, t)) => files.insert(format!("lib/{shape}/{c}.drape"), t.clone()),
+                None if fill => files.insert(
+                    format!("lib/{shape}/{c}.drape"),
+                    text.replace(&format!("strategy {shape}/{first} "), &format!("strategy {shape}/{c} ")),
+                ),
+                None => continue,
+            };
+            count += 1;
         }
     }
-    files
+    (files, count)
 }
 
 fn run(files: &MemoryLoader, target: &Target) -> (f64, Stats, usize) {
@@ -41,8 +54,10 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn main() {
     let target = Target::builtin();
     println!("rayon threads: {}", rayon::current_num_threads());
-    for (name, copies) in [("strategies/ (5 examples)", 1u8), ("50 strategies (5 examples x 10)", 10)] {
-        let files = library(copies);
+    for fill in [false, true] {
+        let (files, count) = library(fill);
+        let name =
+            if fill { "50 strategies (the library, filled up)".to_string() } else { format!("strategies/ ({count})") };
         run(&files, &target);
         let mut walls = Vec::new();
         let mut last = None;

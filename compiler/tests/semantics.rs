@@ -336,11 +336,18 @@ fn file_system_roots_and_workcells() {
 #[test]
 fn the_example_library_passes() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../strategies");
-    let r = check(&[root], &Options::default());
+    let r = check(&[root.clone()], &Options::default());
     assert!(r.diagnostics.is_empty(), "{:?}", r.diagnostics);
     let mut ids: Vec<String> = r.strategies.iter().map(|s| s.id.to_string()).collect();
     ids.sort();
-    assert_eq!(ids, ["jeans/2", "shirt/5", "sweater/8", "towel/3", "tshirt/1"]);
+    // Every strategy file of the library passes.
+    let mut files: Vec<String> = drape_core::StrategyId::all()
+        .filter(|id| root.join(format!("{}/{}.drape", id.shape, id.configuration)).exists())
+        .map(|id| id.to_string())
+        .collect();
+    files.sort();
+    assert_eq!(ids, files);
+    assert!(ids.len() >= 5, "{ids:?}");
     // Together they use every primitive.
     let mut seen = std::collections::BTreeSet::new();
     for s in &r.strategies {
