@@ -248,3 +248,42 @@ fn design_drafts_strategies_that_check() {
     assert_eq!(code, 2);
     assert!(stderr.contains("not a `drape sim design --format json` file"), "{stderr}");
 }
+
+/// `drape sim survey` runs each strategy on the chosen instances and summarises them.
+#[test]
+fn survey_summarises_runs_of_the_library() {
+    let dir = tempfile::tempdir().unwrap();
+    let traces = dir.path().join("traces");
+    let (code, stdout, stderr) = drape(&[
+        "sim",
+        "survey",
+        "--shape",
+        "towel",
+        "--configuration",
+        "3",
+        "--instances",
+        "1",
+        "--traces",
+        traces.to_str().unwrap(),
+        "--format",
+        "json",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stderr.contains("[1/1] towel/3 #1 seed 1: completed"), "progress per run: {stderr}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(v["total"]["runs"], 1);
+    assert_eq!(v["total"]["completed"], 1);
+    assert_eq!(v["strategies"][0]["strategy"], "towel/3");
+    let run = &v["runs"][0];
+    assert!(run["stopped_at"].is_null());
+    let (before, after) = (run["coverage_before"].as_f64().unwrap(), run["coverage_after"].as_f64().unwrap());
+    assert!((0.0..=1.0).contains(&before) && (0.0..=1.0).contains(&after), "{run}");
+    assert!(std::path::Path::new(run["trace"].as_str().unwrap()).starts_with(&traces));
+    assert!(std::path::Path::new(run["trace"].as_str().unwrap()).is_file());
+
+    let (code, _, stderr) = drape(&["sim", "survey", "--shape", "towel", "--instances", ""]);
+    assert_eq!(code, 2, "{stderr}");
+    let (code, _, stderr) = drape(&["sim", "survey", "--strategies", dir.path().to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("workcell.ron"), "{stderr}");
+}

@@ -16,6 +16,7 @@ mod render;
 mod robot;
 mod run;
 mod sim;
+mod survey;
 mod trace;
 
 /// How results and diagnostics are printed.

@@ -218,7 +218,7 @@ pub(crate) fn sim_run(
 }
 
 /// The strategy folder of the repository the current directory is in.
-fn default_strategies() -> Option<PathBuf> {
+pub(super) fn default_strategies() -> Option<PathBuf> {
     let cwd = std::env::current_dir().ok()?;
     cwd.ancestors().map(|d| d.join("strategies")).find(|d| d.join("workcell.ron").is_file())
 }

@@ -40,6 +40,31 @@ enum SimCommand {
         #[arg(long)]
         trace: Option<PathBuf>,
     },
+    /// Every strategy of a library on simulated garments (instances x seeds, the simulator's ground
+    /// truth as perception): runs completed, flattened (coverage >= 90%), where the others stop.
+    Survey {
+        /// The strategy library (default: `strategies/` of this repository).
+        #[arg(long)]
+        strategies: Option<PathBuf>,
+        /// Only these shapes.
+        #[arg(long, value_delimiter = ',')]
+        shape: Vec<Shape>,
+        /// Only these configurations.
+        #[arg(long, value_delimiter = ',')]
+        configuration: Vec<Configuration>,
+        /// Garment instances.
+        #[arg(long, value_delimiter = ',', default_values_t = [1u8, 2, 3, 4])]
+        instances: Vec<u8>,
+        /// Runs per instance.
+        #[arg(long, default_value_t = 1)]
+        seeds: u32,
+        /// First seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Where the runs' traces go (default: `drape-survey/` in the temporary folder).
+        #[arg(long)]
+        traces: Option<PathBuf>,
+    },
     /// The ten grasp segments of a shape on the flat garment (thesis Fig. 6.4).
     Segments {
         /// Garment shape.
@@ -290,6 +315,18 @@ fn run_command(
         // The plan's workcell is the one it was compiled against, found as `drape run` finds it.
         SimCommand::Run { plan, instance, seed, trace } => {
             Ok(super::run::sim_run(plan, instance, seed, workcell_path.map(Into::into), trace, format))
+        }
+        SimCommand::Survey { strategies, shape, configuration, instances, seeds, seed, traces } => {
+            let opts = super::survey::SurveyOptions {
+                strategies,
+                shapes: shape,
+                configurations: configuration,
+                instances,
+                seeds,
+                seed,
+                traces,
+            };
+            Ok(super::survey::survey(opts, format))
         }
         SimCommand::Segments { shape, instance } => {
             let garment = GarmentSpec::get(shape, instance)?.build()?;
