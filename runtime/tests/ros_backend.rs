@@ -47,6 +47,7 @@ fn a_plan_runs_end_to_end_on_baxters_topics() {
         node_name: "drape_e2e".into(),
         speed_ratio: Some(0.9),
         connect_timeout: 10.0,
+        master_timeout: MASTER_TIMEOUT,
         ..RosConfig::default()
     };
     let mut baxter = RosBackend::connect(config).expect("connects");

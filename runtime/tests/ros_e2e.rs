@@ -47,6 +47,7 @@ fn run_on_fake(
         node_name: format!("drape_{name}"),
         speed_ratio: Some(0.9),
         connect_timeout: 10.0,
+        master_timeout: MASTER_TIMEOUT,
         ..RosConfig::default()
     };
     let mut baxter = drape_runtime::ros::RosBackend::connect(config.with_topic_prefix(prefix)).expect("connects");

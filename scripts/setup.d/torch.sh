@@ -10,7 +10,8 @@
 # run time through the rpath that build.rs writes, so no LD_LIBRARY_PATH is needed.
 #
 # Idempotent: a venv that already imports torch 2.15.0 is kept as is. Set DRAPE_NO_TORCH=1 to
-# skip (the workspace then builds and tests without the `torch` feature).
+# skip (the workspace then builds and tests without the `torch` feature); with too little disk to
+# install it is skipped too, with a warning, unless DRAPE_REQUIRE_TORCH=1.
 
 drape_torch_setup() {
     local want venv link requirements python free_kb
@@ -32,8 +33,14 @@ drape_torch_setup() {
         free_kb="$(df -Pk "$(dirname "$venv")" | awk 'NR == 2 { print $4 }')"
         if [ -n "$free_kb" ] && [ "$free_kb" -lt $((8 * 1024 * 1024)) ]; then
             echo "torch.sh: $((free_kb / 1024)) MB free under $(dirname "$venv"); PyTorch needs ~8 GB while it installs." >&2
-            echo "torch.sh: free some space, point DRAPE_TORCH_VENV elsewhere, or set DRAPE_NO_TORCH=1" >&2
-            return 1
+            echo "torch.sh: free some space or point DRAPE_TORCH_VENV elsewhere." >&2
+            if [ "${DRAPE_REQUIRE_TORCH:-0}" = "1" ]; then
+                return 1
+            fi
+            # A full disk is the machine's limit, not a failing test: say so loudly and go on
+            # without the networks (DRAPE_REQUIRE_TORCH=1 makes it an error instead).
+            echo "== torch: SKIPPED for lack of disk space: the GarNet/KCNet (torch feature) tests do not run"
+            return 0
         fi
         echo "== torch: installing torch==$want, numpy, scipy into $venv (first run only, ~4.5 GB)"
         rm -rf "$venv"

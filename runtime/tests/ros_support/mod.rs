@@ -265,8 +265,18 @@ pub fn joint_commands(received: &[Received], arm: Arm) -> Vec<(f64, Vec<f64>)> {
 }
 
 /// Connects a backend to a fake running under `prefix`, retrying while the fake starts.
+/// How long the tests that are not about losing the master let it go unanswered, seconds: on a
+/// loaded machine the Python roscore can take seconds to answer (the default, 1 s, is for a robot's
+/// LAN).
+pub const MASTER_TIMEOUT: f64 = 5.0;
+
 pub fn connect(node: &str, prefix: &str) -> RosBackend {
-    let config = RosConfig { node_name: node.into(), connect_timeout: 10.0, ..RosConfig::default() };
+    let config = RosConfig {
+        node_name: node.into(),
+        connect_timeout: 10.0,
+        master_timeout: MASTER_TIMEOUT,
+        ..RosConfig::default()
+    };
     let config = if prefix.is_empty() { config } else { config.with_topic_prefix(prefix) };
     RosBackend::connect(config).unwrap_or_else(|e| panic!("connect {node}: {e}"))
 }
