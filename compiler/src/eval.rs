@@ -16,7 +16,7 @@ use drape_robot::Table;
 
 use crate::check::{Binding, Category, Db, DeclId, did_you_mean};
 use crate::geometry::{self, add_scaled, quat_array, unit};
-use crate::ir::{Correction, FineTune, Orientation, PerArm, Vec3};
+use crate::ir::{Correction, Feature, FineTune, Orientation, PerArm, Vec3};
 use crate::units::{self, Kind};
 
 /// Why evaluation stopped.
@@ -88,7 +88,8 @@ impl Value {
 /// A tune's parameters as written so far (completed where it is used by a grasp).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub(crate) struct TuneVal {
-    pub(crate) search: Option<f64>,
+    pub(crate) pick: Option<Feature>,
+    pub(crate) search: Option<Correction>,
     pub(crate) max: Option<Correction>,
     pub(crate) offset: Option<Vec3>,
 }
@@ -832,36 +833,12 @@ pub(crate) fn eval_tune_body(db: &mut Db, memo: &mut Memo, cx: Cx, body: &Node<a
     }
     for c in &body.clauses {
         let r: Ev<()> = match &c.node {
-            ast::TuneClause::Search(s) => {
-                eval_positive(db, memo, cx, s, Kind::Length, "the search radius", false).map(|v| t.search = Some(v))
+            ast::TuneClause::Pick(p) => eval_pick(db, memo, cx, p).map(|f| t.pick = Some(f)),
+            ast::TuneClause::Search(m) => eval_region(db, memo, cx, m, "the search radius", "a per-axis search region")
+                .map(|v| t.search = Some(v)),
+            ast::TuneClause::Max(m) => {
+                eval_region(db, memo, cx, m, "the max correction", "a per-axis max correction").map(|v| t.max = Some(v))
             }
-            ast::TuneClause::Max(m) => match &m.node {
-                ast::MaxValue::Scalar(s) => {
-                    let s = Node::new(s.clone(), m.span);
-                    eval_positive(db, memo, cx, &s, Kind::Length, "the max correction", false)
-                        .map(|v| t.max = Some(Correction::Sphere { radius: v }))
-                }
-                ast::MaxValue::Tuple(tu) => {
-                    let tu = Node::new(tu.clone(), m.span);
-                    eval_vector_tuple(db, memo, cx, &tu, "a per-axis max correction").and_then(|v| {
-                        if v.iter().all(|x| *x > 0.0) {
-                            t.max = Some(Correction::Box { half_extents: v });
-                            Ok(())
-                        } else {
-                            Err(fail(
-                                db,
-                                cx,
-                                Diagnostic::new(
-                                    Code::InvalidValue,
-                                    "every per-axis max correction must be more than zero",
-                                )
-                                .with_primary(cx.file, m.span, "a limit is zero or negative")
-                                .with_help("give a positive limit per axis, e.g. `max (30 cm, 30 cm, 30 cm)`"),
-                            ))
-                        }
-                    })
-                }
-            },
             ast::TuneClause::Offset(v) => eval_vector(db, memo, cx, v).map(|v| t.offset = Some(v)),
         };
         if r.is_err() {
@@ -871,7 +848,83 @@ pub(crate) fn eval_tune_body(db: &mut Db, memo: &mut Memo, cx: Cx, body: &Node<a
     if bad { Err(Fail::Bad) } else { Ok(t) }
 }
 
-/// Completes a tune for a grasp: a search radius is required; `max` defaults to it.
+/// The feature names `pick` accepts.
+const FEATURES: [&str; 4] = ["nearest", "lowest", "extreme", "corner"];
+
+/// `pick FEATURE [DIRECTION]`.
+fn eval_pick(db: &mut Db, memo: &mut Memo, cx: Cx, p: &Node<ast::Pick>) -> Ev<Feature> {
+    let name = &p.node.feature;
+    let unknown = |db: &mut Db, message: String, label: &str, help: String| {
+        fail(
+            db,
+            cx,
+            Diagnostic::new(Code::UnknownFeature, message).with_primary(cx.file, name.span, label).with_help(help),
+        )
+    };
+    match (name.node.as_str(), &p.node.direction) {
+        ("nearest", None) => Ok(Feature::Nearest),
+        ("lowest", None) => Ok(Feature::Lowest),
+        ("corner", None) => Ok(Feature::Corner),
+        ("extreme", Some(d)) => eval_direction(db, memo, cx, d).map(|direction| Feature::Extreme { direction }),
+        ("extreme", None) => Err(unknown(
+            db,
+            "`pick extreme` needs a direction".into(),
+            "extreme along what?",
+            "say which way, e.g. `pick extreme -y` (the point furthest towards the right arm)".into(),
+        )),
+        ("nearest" | "lowest" | "corner", Some(d)) => Err(fail(
+            db,
+            cx,
+            Diagnostic::new(Code::UnknownFeature, format!("`pick {}` takes no direction", name.node))
+                .with_primary(cx.file, d.span, "not used")
+                .with_help("only `extreme` takes a direction; remove it, or write `pick extreme DIRECTION`"),
+        )),
+        (other, _) => {
+            let help = match did_you_mean(other, FEATURES.into_iter()) {
+                Some(s) => format!(
+                    "did you mean `{s}`? The features are `nearest`, `lowest`, `corner` and `extreme DIRECTION`"
+                ),
+                None => "the features are `nearest`, `lowest`, `corner` and `extreme DIRECTION`".to_string(),
+            };
+            Err(unknown(db, format!("unknown grasp feature `{other}`"), "not a feature", help))
+        }
+    }
+}
+
+/// A radius or a per-axis box (`search`, `max`), every part positive.
+fn eval_region(
+    db: &mut Db,
+    memo: &mut Memo,
+    cx: Cx,
+    m: &Node<ast::MaxValue>,
+    what: &'static str,
+    what_box: &'static str,
+) -> Ev<Correction> {
+    match &m.node {
+        ast::MaxValue::Scalar(s) => {
+            let s = Node::new(s.clone(), m.span);
+            eval_positive(db, memo, cx, &s, Kind::Length, what, false).map(|radius| Correction::Sphere { radius })
+        }
+        ast::MaxValue::Tuple(tu) => {
+            let tu = Node::new(tu.clone(), m.span);
+            eval_vector_tuple(db, memo, cx, &tu, what_box).and_then(|v| {
+                if v.iter().all(|x| *x > 0.0) {
+                    Ok(Correction::Box { half_extents: v })
+                } else {
+                    Err(fail(
+                        db,
+                        cx,
+                        Diagnostic::new(Code::InvalidValue, format!("every part of {what_box} must be more than zero"))
+                            .with_primary(cx.file, m.span, "a limit is zero or negative")
+                            .with_help("give a positive limit per axis, e.g. `(30 cm, 30 cm, 30 cm)`"),
+                    ))
+                }
+            })
+        }
+    }
+}
+
+/// Completes a tune for a grasp: a search region is required; `max` defaults to it.
 pub(crate) fn finish_tune(db: &mut Db, cx: Cx, t: &TuneVal, span: Span) -> Ev<FineTune> {
     let Some(search) = t.search else {
         return Err(fail(
@@ -883,8 +936,9 @@ pub(crate) fn finish_tune(db: &mut Db, cx: Cx, t: &TuneVal, span: Span) -> Ev<Fi
         ));
     };
     Ok(FineTune {
-        search_radius: search,
-        max_correction: t.max.unwrap_or(Correction::Sphere { radius: search }),
+        feature: t.pick.unwrap_or_default(),
+        search,
+        max_correction: t.max.unwrap_or(search),
         offset: t.offset.unwrap_or([0.0; 3]),
     })
 }
@@ -892,9 +946,17 @@ pub(crate) fn finish_tune(db: &mut Db, cx: Cx, t: &TuneVal, span: Span) -> Ev<Fi
 /// `W0301` when the max correction can never matter.
 pub(crate) fn warn_useless_max(db: &mut Db, cx: Cx, t: &TuneVal, span: Span) {
     let (Some(search), Some(max)) = (t.search, t.max) else { return };
-    let useless = match max {
-        Correction::Sphere { radius } => radius > search,
-        Correction::Box { half_extents } => half_extents.iter().all(|h| *h > search),
+    // Corrections are bounded by the search region: a max that contains all of it never applies.
+    let bound = |c: &Correction| match *c {
+        Correction::Sphere { radius } => [radius; 3],
+        Correction::Box { half_extents } => half_extents,
+    };
+    let (s, m) = (bound(&search), bound(&max));
+    let useless = match (search, max) {
+        (Correction::Sphere { radius: rs }, Correction::Sphere { radius: rm }) => rm > rs,
+        (Correction::Sphere { radius: rs }, Correction::Box { half_extents }) => half_extents.iter().all(|h| *h > rs),
+        (Correction::Box { half_extents: h }, Correction::Sphere { radius }) => radius > crate::geometry::norm(h),
+        _ => (0..3).all(|i| m[i] > s[i]),
     };
     if useless && cx.report {
         db.report(
@@ -902,7 +964,16 @@ pub(crate) fn warn_useless_max(db: &mut Db, cx: Cx, t: &TuneVal, span: Span) {
                 Code::MaxExceedsSearch,
                 "the max correction is larger than the search radius, so it never applies",
             )
-            .with_primary(cx.file, span, format!("search radius {} m", round3(search)))
+            .with_primary(
+                cx.file,
+                span,
+                match search {
+                    Correction::Sphere { radius } => format!("search radius {} m", round3(radius)),
+                    Correction::Box { half_extents: h } => {
+                        format!("search region +-({}, {}, {}) m", round3(h[0]), round3(h[1]), round3(h[2]))
+                    }
+                },
+            )
             .with_help(
                 "only points within the search radius are candidates: make `max` smaller than `search`, or swap them",
             ),

@@ -203,12 +203,18 @@ pub struct Retreat {
     pub end: Vec3,
 }
 
-/// Fine-tune parameters (thesis 7.3.5): snap the designed point to the nearest garment point.
+pub use crate::plan::Feature;
+
+/// Fine-tune parameters (thesis 7.3.5): snap the designed point to a feature of the garment's
+/// point cloud (by default the nearest point).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FineTune {
-    /// Only cloud points within this distance of the designed point count, metres.
-    pub search_radius: f64,
-    /// The largest correction accepted (else the runtime aborts).
+    /// Which garment point is taken.
+    pub feature: Feature,
+    /// Only cloud points whose offset from the designed point is in this region count.
+    pub search: Correction,
+    /// The corrections the compiler verifies (the runtime verifies any other correction inside
+    /// the search region before it moves, or refuses it).
     pub max_correction: Correction,
     /// Added to the snapped point, metres (`base`).
     pub offset: Vec3,
@@ -227,6 +233,15 @@ pub enum Correction {
         /// Metres.
         half_extents: Vec3,
     },
+}
+
+impl From<Correction> for crate::plan::Envelope {
+    fn from(c: Correction) -> crate::plan::Envelope {
+        match c {
+            Correction::Sphere { radius } => crate::plan::Envelope::Sphere { radius },
+            Correction::Box { half_extents } => crate::plan::Envelope::Box { half_extents },
+        }
+    }
 }
 
 /// A stretch: each arm moves half the change of separation, in opposite directions along `axis`.

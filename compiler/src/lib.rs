@@ -3,6 +3,7 @@
 
 mod backend;
 mod check;
+pub mod correction;
 mod eval;
 pub mod geometry;
 pub mod ir;

@@ -333,6 +333,70 @@ impl Envelope {
     }
 }
 
+/// Which garment point a fine-tuned grasp takes from the point cloud (among the points inside
+/// the slot's search region).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Feature {
+    /// The point nearest the designed point (the thesis's rule, 7.3.5).
+    #[default]
+    Nearest,
+    /// The lowest point (smallest base z): the thesis's second grasping point.
+    Lowest,
+    /// The point furthest along `direction` (unit, base axes).
+    Extreme {
+        /// Unit vector in `base`.
+        direction: [f64; 3],
+    },
+    /// The far end of the lowest edge: of the points at most [`CORNER_BAND`] of the hanging depth
+    /// above the lowest point (depth measured from the other gripper), the one furthest from it
+    /// horizontally, less [`CORNER_RISE_PENALTY`] times its height above it. Hanging from one corner, a rectangle's lowest edge runs from the opposite
+    /// corner up to a corner adjacent to the held one: following the outline from the lowest
+    /// point, that is the third grasping point (thesis Fig. 6.2).
+    Corner,
+}
+
+/// Height band of [`Feature::Corner`], as a fraction of the hanging depth.
+pub const CORNER_BAND: f64 = 0.3;
+
+/// How much each metre of height above the lowest point counts against a [`Feature::Corner`]
+/// candidate (the hem's far end, not a point up the side). Both constants were chosen on 80
+/// simulated towel hangs (4 towels x 10 configurations x 2 seeds): 40% of the picks land within
+/// 2 cm of the true corner, 50% within 8 cm.
+pub const CORNER_RISE_PENALTY: f64 = 0.5;
+
+impl Feature {
+    /// How the feature is written in a strategy, e.g. `extreme (0, -1, 0)`.
+    pub fn describe(&self) -> String {
+        match self {
+            Feature::Nearest => "nearest".into(),
+            Feature::Lowest => "lowest".into(),
+            Feature::Extreme { direction: d } => format!("extreme ({:.2}, {:.2}, {:.2})", d[0], d[1], d[2]),
+            Feature::Corner => "corner".into(),
+        }
+    }
+}
+
+impl Envelope {
+    /// Half extents of the envelope's bounding box, metres.
+    pub fn half_extents(&self) -> [f64; 3] {
+        match *self {
+            Envelope::Sphere { radius } => [radius; 3],
+            Envelope::Box { half_extents } => half_extents,
+        }
+    }
+
+    /// For messages: `sphere of 5.0 cm` or `box of +-(3.0, 3.0, 20.0) cm`.
+    pub fn describe(&self) -> String {
+        match *self {
+            Envelope::Sphere { radius } => format!("a sphere of {:.1} cm", radius * 100.0),
+            Envelope::Box { half_extents: h } => {
+                format!("a box of +-({:.1}, {:.1}, {:.1}) cm", h[0] * 100.0, h[1] * 100.0, h[2] * 100.0)
+            }
+        }
+    }
+}
+
 /// A grasp point the runtime corrects from the point cloud.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FineTuneSlot {
@@ -344,11 +408,16 @@ pub struct FineTuneSlot {
     pub arm: Arm,
     /// The designed grasp point in `base`.
     pub designed: [f64; 3],
-    /// Only cloud points within this distance of `designed` are candidates, metres.
-    pub search_radius: f64,
+    /// Which candidate is grasped.
+    #[serde(default)]
+    pub feature: Feature,
+    /// Only cloud points whose offset from `designed` lies in this region are candidates.
+    pub search: Envelope,
     /// Offset added to the nearest garment point (base axes), metres.
     pub offset: [f64; 3],
-    /// Accepted corrections (corrected grasp point minus designed point, offset included).
+    /// The corrections verified at compile time (corrected grasp point minus designed point, offset
+    /// included); a correction outside it is verified by the runtime with the same checks before
+    /// anything moves, or refused.
     pub envelope: Envelope,
     /// The grid of corrections the compiler verified.
     pub verified: VerifiedEnvelope,
@@ -629,7 +698,8 @@ mod tests {
                 step: 0,
                 arm: Arm::Left,
                 designed: [0.6, 0.0, 0.0],
-                search_radius: 0.1,
+                feature: Feature::Nearest,
+                search: Envelope::Sphere { radius: 0.1 },
                 offset: [0.0, 0.0, 0.01],
                 envelope: Envelope::Sphere { radius: 0.05 },
                 verified: VerifiedEnvelope { resolution: 0.01, samples: vec![sample] },

@@ -107,7 +107,8 @@ fn units_frames_and_clauses() {
     let rt = g.retreat.as_ref().unwrap();
     assert!(close(rt.end, [0.5, 0.08, 0.05]));
     let f = g.fine_tune.as_ref().unwrap();
-    assert_eq!(f.search_radius, 0.1);
+    assert_eq!(f.search, Correction::Sphere { radius: 0.1 });
+    assert_eq!(f.feature, drape_compiler::ir::Feature::Nearest);
     assert_eq!(f.max_correction, Correction::Box { half_extents: [0.03, 0.03, 0.3] });
     assert!(close(f.offset, [0.0, 0.0, -0.01]));
     let Action::Move(m) = &s.steps[1].action else { panic!() };
@@ -136,7 +137,7 @@ fn named_tunes_consts_and_overrides() {
     let a = g.approach.as_ref().unwrap();
     assert!(close(a.from, [-1.0, 0.0, 0.0]));
     let f = g.fine_tune.as_ref().unwrap();
-    assert_eq!((f.search_radius, f.max_correction), (0.1, Correction::Sphere { radius: 0.03 }));
+    assert_eq!((f.search, f.max_correction), (Correction::Sphere { radius: 0.1 }, Correction::Sphere { radius: 0.03 }));
     assert!(close(f.offset, [0.0, 0.0, 0.01]));
 }
 

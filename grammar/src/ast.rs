@@ -310,8 +310,12 @@ pub struct TuneBody {
 /// A fine-tune parameter.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub enum TuneClause {
-    /// `search R`: only cloud points within R of the designed point count.
-    Search(Node<Scalar>),
+    /// `pick FEATURE [DIRECTION]`: which garment point is grasped (`nearest`, `lowest`,
+    /// `extreme DIRECTION`).
+    Pick(Node<Pick>),
+    /// `search R` (sphere) or `search (rx, ry, rz)` (per-axis box): only cloud points that close to
+    /// the designed point are candidates.
+    Search(Node<MaxValue>),
     /// `max M` (sphere) or `max (mx, my, mz)` (per-axis box): the largest correction accepted.
     Max(Node<MaxValue>),
     /// `offset V`: added after snapping to the cloud.
@@ -322,6 +326,7 @@ impl TuneClause {
     /// The clause keyword.
     pub fn keyword(&self) -> &'static str {
         match self {
+            TuneClause::Pick(_) => "pick",
             TuneClause::Search(_) => "search",
             TuneClause::Max(_) => "max",
             TuneClause::Offset(_) => "offset",
@@ -329,7 +334,16 @@ impl TuneClause {
     }
 }
 
-/// The value of `max`.
+/// `pick FEATURE [DIRECTION]`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Pick {
+    /// The feature's name, resolved by the compiler (`nearest`, `lowest`, `extreme`).
+    pub feature: Ident,
+    /// The direction of `extreme`.
+    pub direction: Option<Node<Direction>>,
+}
+
+/// The value of `max` or `search`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub enum MaxValue {
     /// A radius.

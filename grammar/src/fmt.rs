@@ -403,15 +403,23 @@ fn tune_body(b: &TuneBody) -> String {
     let mut parts: Vec<String> = b.base.iter().map(|n| n.node.clone()).collect();
     for c in &b.clauses {
         parts.push(match &c.node {
-            TuneClause::Search(v) => format!("search {}", scalar(v)),
-            TuneClause::Max(m) => match &m.node {
-                MaxValue::Scalar(s) => format!("max {}", scalar_node(s)),
-                MaxValue::Tuple(t) => format!("max {}", tuple(t)),
+            TuneClause::Pick(p) => match &p.node.direction {
+                Some(d) => format!("pick {} {}", p.node.feature.node, direction(&d.node)),
+                None => format!("pick {}", p.node.feature.node),
             },
+            TuneClause::Search(m) => format!("search {}", max_value(&m.node)),
+            TuneClause::Max(m) => format!("max {}", max_value(&m.node)),
             TuneClause::Offset(v) => format!("offset {}", vector_expr(v)),
         });
     }
     parts.join(" ")
+}
+
+fn max_value(m: &MaxValue) -> String {
+    match m {
+        MaxValue::Scalar(s) => scalar_node(s),
+        MaxValue::Tuple(t) => tuple(t),
+    }
 }
 
 /// A pose expression in canonical form.

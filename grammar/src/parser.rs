@@ -79,6 +79,8 @@ fn rule_phrase(rule: Rule) -> Option<&'static str> {
         R::const_expr => "a value such as `8 cm`, `(0, 0, 1 cm)`, `-x` or `pointing down`",
         R::tune_body => "a tune name or `search RADIUS`",
         R::search => "`search RADIUS`",
+        R::pick => "`pick lowest`, `pick extreme DIRECTION` or `pick nearest`",
+        R::feature_name => "a feature (`nearest`, `lowest`, `extreme`)",
         R::max_clause => "`max LENGTH`",
         R::offset => "`offset VECTOR`",
         R::approach => "`approach from DIRECTION by LENGTH`",
@@ -149,6 +151,7 @@ fn keyword_of(rule: Rule) -> Option<(&'static str, &'static str)> {
         R::k_retreat => ("retreat", "`retreat`"),
         R::k_fine_tune => ("fine_tune", "`fine_tune`"),
         R::k_search => ("search", "`search`"),
+        R::k_pick => ("pick", "`pick`"),
         R::k_max => ("max", "`max`"),
         R::k_offset => ("offset", "`offset`"),
         R::k_release => ("release", "`release`"),
@@ -376,6 +379,7 @@ pub const KEYWORDS: &[&str] = &[
     "retreat",
     "fine_tune",
     "search",
+    "pick",
     "max",
     "offset",
     "release",
@@ -774,16 +778,17 @@ fn tune_body(p: Pair<Rule>) -> Res<Node<TuneBody>> {
                 base = Some(name_ref(q)?);
                 continue;
             }
-            Rule::search => TuneClause::Search(wrapped_scalar(Inner::of(q).expect()?)?),
-            Rule::max_clause => {
-                let v = Inner::of(q).expect()?;
-                let vspan = span_of(&v);
-                let value = match v.as_rule() {
-                    Rule::tuple => MaxValue::Tuple(tuple(v)?.node),
-                    _ => MaxValue::Scalar(wrapped_scalar(v)?.node),
+            Rule::pick => {
+                let mut pi = Inner::of(q);
+                let feature = text_node(&Inner::of(pi.expect()?).expect()?);
+                let direction = match pi.next() {
+                    Some(d) => Some(direction(d)?),
+                    None => None,
                 };
-                TuneClause::Max(Node::new(value, vspan))
+                TuneClause::Pick(Node::new(Pick { feature, direction }, qspan))
             }
+            Rule::search => TuneClause::Search(max_value(Inner::of(q).expect()?)?),
+            Rule::max_clause => TuneClause::Max(max_value(Inner::of(q).expect()?)?),
             Rule::offset => TuneClause::Offset(vector_expr(Inner::of(q).expect()?)?),
             _ => return Err(internal(qspan)),
         };
@@ -791,6 +796,16 @@ fn tune_body(p: Pair<Rule>) -> Res<Node<TuneBody>> {
     }
     check_unique(&clauses, TuneClause::keyword)?;
     Ok(Node::new(TuneBody { base, clauses }, span))
+}
+
+/// A length or a per-axis tuple (`max`, `search`).
+fn max_value(v: Pair<Rule>) -> Res<Node<MaxValue>> {
+    let vspan = span_of(&v);
+    let value = match v.as_rule() {
+        Rule::tuple => MaxValue::Tuple(tuple(v)?.node),
+        _ => MaxValue::Scalar(wrapped_scalar(v)?.node),
+    };
+    Ok(Node::new(value, vspan))
 }
 
 fn pose_expr(p: Pair<Rule>) -> Res<Node<PoseExpr>> {

@@ -229,19 +229,21 @@ fn unique_by<T: Clone + std::fmt::Debug>(items: Vec<T>, key: impl Fn(&T) -> &'st
 }
 
 fn tune_body() -> impl Strategy<Value = TuneBody> {
+    let max_value = || prop_oneof![scalar().prop_map(MaxValue::Scalar), tuple().prop_map(MaxValue::Tuple)];
     let clause = prop_oneof![
-        scalar().prop_map(|s| TuneClause::Search(n(s))),
-        prop_oneof![scalar().prop_map(MaxValue::Scalar), tuple().prop_map(MaxValue::Tuple)]
-            .prop_map(|m| TuneClause::Max(n(m))),
+        (ident(), prop::option::of(direction()))
+            .prop_map(|(f, d)| TuneClause::Pick(n(Pick { feature: f, direction: d.map(n) }))),
+        max_value().prop_map(|m| TuneClause::Search(n(m))),
+        max_value().prop_map(|m| TuneClause::Max(n(m))),
         vector().prop_map(|v| TuneClause::Offset(n(v))),
     ];
     (prop::option::of(ident()), prop::collection::vec(clause, 0..4)).prop_map(|(base, clauses)| {
         let mut clauses: Vec<_> = unique_by(clauses, TuneClause::keyword).into_iter().map(n).collect();
         if base.is_none() && clauses.is_empty() {
-            clauses.push(n(TuneClause::Search(n(Scalar::Quantity(Quantity {
+            clauses.push(n(TuneClause::Search(n(MaxValue::Scalar(Scalar::Quantity(Quantity {
                 number: n("5".into()),
                 unit: Some(n("cm".into())),
-            })))));
+            }))))));
         }
         TuneBody { base, clauses }
     })

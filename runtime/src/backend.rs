@@ -144,6 +144,18 @@ pub trait RobotBackend {
         tolerances: &Tolerances,
     ) -> Result<GripperState, BackendError>;
 
+    /// Sends the same command to several grippers at once (`release both`) and returns their
+    /// states, in the order of `arms`, once all have stopped. The default sends them one after
+    /// the other; a backend that can should start them in the same control step.
+    fn grippers(
+        &mut self,
+        arms: &[Arm],
+        command: GripperCommand,
+        tolerances: &Tolerances,
+    ) -> Result<Vec<GripperState>, BackendError> {
+        arms.iter().map(|&arm| self.gripper(arm, command, tolerances)).collect()
+    }
+
     /// The current depth frame of a camera.
     fn depth_frame(&mut self, camera: CameraRole) -> Result<DepthFrame, BackendError>;
 

@@ -13,8 +13,10 @@
 
 use std::collections::HashMap;
 
+use drape_compiler::BackendOptions;
 use drape_compiler::plan::{Action, GripperCommand, Motion, PerArm, Plan, Trajectory, Waypoint};
 use drape_core::Arm;
+use drape_robot::CollisionModel;
 use drape_robot::{CameraRole, Robot, Workcell};
 use serde::{Deserialize, Serialize};
 
@@ -76,6 +78,8 @@ pub struct ExecutorOptions {
     pub fine_tune_mode: FineTuneMode,
     /// The camera fine-tuning looks through.
     pub camera: CameraRole,
+    /// The compiler's check settings, applied to fine-tune corrections at run time.
+    pub checks: BackendOptions,
 }
 
 impl Default for ExecutorOptions {
@@ -86,6 +90,7 @@ impl Default for ExecutorOptions {
             fine_tune: FineTuneOptions::default(),
             fine_tune_mode: FineTuneMode::Measure,
             camera: CameraRole::Configuration,
+            checks: BackendOptions::default(),
         }
     }
 }
@@ -159,6 +164,8 @@ pub struct Executor<'a> {
     workcell: &'a Workcell,
     opts: ExecutorOptions,
     corrected: HashMap<(usize, usize), Approved>,
+    /// Built on the first fine-tune (the run-time checks of corrections).
+    collision: Option<CollisionModel>,
     last_target: PerArm<[f64; 7]>,
     /// Where an arm really is after a fine-tuned trajectory (replaces the next first waypoint).
     entry: PerArm<Option<[f64; 7]>>,
@@ -176,6 +183,7 @@ impl<'a> Executor<'a> {
             workcell,
             opts,
             corrected: HashMap::new(),
+            collision: None,
             last_target: plan.start.joints,
             entry: PerArm { left: None, right: None },
             report: Execution {
@@ -249,7 +257,12 @@ impl<'a> Executor<'a> {
         for (s, step) in self.plan.steps.iter().enumerate() {
             *at_step = Some(s);
             trace.write(Record::Step { index: s, label: step.label.clone(), line: step.span.line })?;
+            let mut skip = 0;
             for (a, action) in step.actions.iter().enumerate() {
+                if skip > 0 {
+                    skip -= 1;
+                    continue;
+                }
                 match action {
                     Action::Move(t) => {
                         let approved = match t.fine_tune_slot {
@@ -262,7 +275,19 @@ impl<'a> Executor<'a> {
                         };
                         self.send(backend, trace, s, &approved)?;
                     }
-                    Action::Gripper { arm, command } => self.gripper(backend, trace, s, *arm, *command)?,
+                    Action::Gripper { arm, command } => {
+                        // `release both`: the same command to the other gripper right after is one
+                        // command to both, in the same control step (opening one first would let
+                        // the stretched cloth snap towards the other).
+                        let together = matches!(step.actions.get(a + 1),
+                            Some(Action::Gripper { arm: other, command: c }) if other != arm && c == command);
+                        if together {
+                            skip = 1;
+                            self.grippers(backend, trace, s, &[*arm, arm.other()], *command)?;
+                        } else {
+                            self.grippers(backend, trace, s, &[*arm], *command)?;
+                        }
+                    }
                     Action::Wait { duration } => {
                         let hold = self.hold_for(*duration);
                         self.send(backend, trace, s, &hold)?;
@@ -274,6 +299,27 @@ impl<'a> Executor<'a> {
         }
         *at_step = None;
         Ok(())
+    }
+
+    /// Whether the other arm than `arm` holds the garment when step `step` begins (by the plan).
+    fn plan_holds_other(&self, step: usize, arm: Arm) -> bool {
+        let other = arm.other();
+        let mut holds = self.plan.start.holding == other;
+        for st in &self.plan.steps[..step.min(self.plan.steps.len())] {
+            for a in &st.actions {
+                if let Action::Gripper { arm: g, command } = a
+                    && *g == other
+                {
+                    holds = *command == GripperCommand::Close;
+                }
+            }
+        }
+        holds
+    }
+
+    fn collision(&mut self) -> &CollisionModel {
+        let (robot, workcell) = (self.robot, self.workcell);
+        self.collision.get_or_insert_with(|| CollisionModel::with_workcell(robot, workcell))
     }
 
     /// Standing still at the last targets sent, for `duration`.
@@ -379,34 +425,44 @@ impl<'a> Executor<'a> {
         Ok(())
     }
 
-    fn gripper(
+    fn grippers(
         &mut self,
         backend: &mut dyn RobotBackend,
         trace: &mut TraceWriter,
         step: usize,
-        arm: Arm,
+        arms: &[Arm],
         command: GripperCommand,
     ) -> Result<(), Stop> {
         let name = match command {
             GripperCommand::Open => "open",
             GripperCommand::Close => "close",
         };
-        trace.write(Record::SentGripper { step, arm, command: name.into() })?;
-        self.report.gripper_commands += 1;
-        let g = backend.gripper(arm, command, &self.opts.tolerances)?;
+        for &arm in arms {
+            trace.write(Record::SentGripper { step, arm, command: name.into() })?;
+        }
+        self.report.gripper_commands += arms.len();
+        let states = backend.grippers(arms, command, &self.opts.tolerances)?;
         let state = backend.state()?;
         self.observe(&state);
         trace.write(Record::Observed { step, state, max_joint_error: 0.0 })?;
-        match command {
-            GripperCommand::Close if backend.verifies_grasps() && !g.gripping => Err(Stop::Fail(format!(
-                "step {step}: the {arm} gripper closed on nothing (opening {:.0}%); the garment is not where the plan grasps it",
-                100.0 * g.opening
-            ))),
-            GripperCommand::Open if backend.verifies_grasps() && (g.gripping || g.opening < 0.5) => Err(Stop::Fail(
-                format!("step {step}: the {arm} gripper did not open (opening {:.0}%)", 100.0 * g.opening),
-            )),
-            _ => Ok(()),
+        for (&arm, g) in arms.iter().zip(&states) {
+            match command {
+                GripperCommand::Close if backend.verifies_grasps() && !g.gripping => {
+                    return Err(Stop::Fail(format!(
+                        "step {step}: the {arm} gripper closed on nothing (opening {:.0}%); the garment is not where the plan grasps it",
+                        100.0 * g.opening
+                    )));
+                }
+                GripperCommand::Open if backend.verifies_grasps() && (g.gripping || g.opening < 0.5) => {
+                    return Err(Stop::Fail(format!(
+                        "step {step}: the {arm} gripper did not open (opening {:.0}%)",
+                        100.0 * g.opening
+                    )));
+                }
+                _ => {}
+            }
         }
+        Ok(())
     }
 
     fn fine_tune(
@@ -443,21 +499,38 @@ impl<'a> Executor<'a> {
                     .map(|a| self.robot.arm(*a).fk(state.joints.get(*a)).translation.vector.into())
                     .collect();
                 let cloud = finetune::point_cloud(&frame, camera);
-                let garment = finetune::garment_points(
+                let search = slot.search.half_extents();
+                let roi = std::array::from_fn(|i| search[i].max(self.opts.fine_tune.roi_half_extent));
+                let garment = finetune::garment_points_in(
                     &cloud,
                     camera,
                     slot.designed,
+                    roi,
                     &grippers,
                     self.workcell.table.top_z(),
                     &self.opts.fine_tune,
                 );
-                let (nearest, c) = finetune::propose(slot, &garment, cloud.len()).map_err(fail)?;
+                let other = slot.arm.other();
+                let holder = self
+                    .plan_holds_other(step, slot.arm)
+                    .then(|| self.robot.arm(other).fk(state.joints.get(other)).translation.vector.into());
+                let (nearest, c) = finetune::pick(slot, &garment, cloud.len(), holder).map_err(fail)?;
                 (c, nearest, cloud.len(), garment.len())
             }
         };
-        let shifted = finetune::shift(self.plan, slot, correction, self.robot, &self.opts.fine_tune).map_err(fail)?;
-        let (seed_correction, max_seed) = (shifted.seed_correction, shifted.max_seed_distance);
-        for (place, trajectory) in shifted.trajectories {
+        // Exactly the compiler's checks on this correction, from where the arms really are; a
+        // correction that fails any of them is refused before anything moves.
+        let arm = slot.arm;
+        let (plan, robot, checks) = (self.plan, self.robot, self.opts.checks);
+        let (current, other) = (*self.last_target.get(arm), *self.last_target.get(arm.other()));
+        let model = self.collision();
+        let verified = drape_compiler::correction::verify_correction(
+            plan, slot_id, correction, current, other, robot, model, &checks,
+        )
+        .map_err(|e| Stop::Fail(format!("{e}; refused, nothing moved")))?;
+        let (seed_correction, max_seed) = (verified.seed_correction, verified.max_seed_distance);
+        let (inside, checks) = (verified.inside_compiled_envelope, verified.collision_checks);
+        for (place, trajectory) in verified.trajectories {
             self.corrected.insert(place, Approved { trajectory, origin: Origin::FineTune });
         }
         let record = Correction {
@@ -465,6 +538,9 @@ impl<'a> Executor<'a> {
             arm: slot.arm,
             designed: slot.designed,
             nearest,
+            feature: slot.feature.describe(),
+            inside_compiled_envelope: inside,
+            collision_checks: checks,
             corrected: std::array::from_fn(|i| slot.designed[i] + correction[i]),
             correction,
             seed_correction,

@@ -1,17 +1,18 @@
 //! Fine-tuning a grasp at a plan's [`FineTuneSlot`]: depth frame -> point cloud in `base` through
-//! the workcell's camera calibration -> the garment's points -> the point nearest the designed
-//! grasp point -> plus the slot's offset -> accepted only inside the slot's envelope, then the
-//! slot's trajectories are shifted and re-solved by IK seeded from the nearest verified sample.
+//! the workcell's camera calibration -> the garment's points inside the slot's search region ->
+//! the slot's feature among them (the nearest point, the lowest, the extreme along a direction) ->
+//! plus the slot's offset = the correction; then the slot's trajectories are shifted, re-solved and
+//! verified with the compiler's checks ([`drape_compiler::correction`]) before anything moves:
+//! inside the envelope the compiler verified, or outside it (verified here, at run time), or refused.
 //!
 //! The thesis's behaviour (nearest cloud point, a +/-0.05 m offset, abort beyond 0.3 m on any
 //! axis) is a slot with `offset: [0, 0, 0.05]` (or any sign) and `Envelope::Box { half_extents:
 //! [0.3; 3] }`: see the tests.
 
-use drape_compiler::plan::{Action, ArmPoint, Envelope, FineTuneSlot, Plan, Trajectory};
+use drape_compiler::plan::{CORNER_BAND, CORNER_RISE_PENALTY, Envelope, Feature, FineTuneSlot};
 use drape_core::Arm;
-use drape_robot::ik::joint_distance;
-use drape_robot::nalgebra::{Point3, Vector3};
-use drape_robot::{Camera, IkOptions, IkTarget, Robot};
+use drape_robot::Camera;
+use drape_robot::nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
 use crate::backend::DepthFrame;
@@ -23,7 +24,8 @@ pub struct FineTuneOptions {
     /// this are background or foreground (the thesis's depth band), metres.
     pub depth_band: f64,
     /// Region of interest: only points within this distance of the designed point on every base
-    /// axis, metres (0.3 m as the authors' per-axis abort).
+    /// axis, metres (0.3 m as the authors' per-axis abort), or within the slot's search region when
+    /// that is larger.
     pub roi_half_extent: f64,
     /// Points within this distance of a gripper's point are the gripper, not the garment, metres.
     pub gripper_exclusion: f64,
@@ -54,8 +56,18 @@ pub struct Correction {
     pub arm: Arm,
     /// The designed grasp point.
     pub designed: [f64; 3],
-    /// The garment point nearest to it.
+    /// The garment point the slot's feature picked (the nearest one for `pick nearest`).
     pub nearest: [f64; 3],
+    /// The feature, as written (`nearest`, `lowest`, `extreme (0, -1, 0)`).
+    #[serde(default)]
+    pub feature: String,
+    /// Whether the correction lies inside the envelope the compiler verified (otherwise it was
+    /// verified here, before anything moved, with the compiler's checks).
+    #[serde(default)]
+    pub inside_compiled_envelope: bool,
+    /// Configurations collision-checked by the run-time verification.
+    #[serde(default)]
+    pub collision_checks: usize,
     /// The corrected grasp point (nearest + offset).
     pub corrected: [f64; 3],
     /// corrected - designed, metres.
@@ -73,10 +85,10 @@ pub struct Correction {
 /// Why a slot cannot be fine-tuned (the run stops).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FineTuneError {
-    /// No garment point within the slot's search radius.
+    /// No garment point within the slot's search region.
     #[error(
-        "fine-tune slot {slot} ({arm} grasp at ({:.3}, {:.3}, {:.3})): no garment point within {radius:.3} m of the designed point (the nearest is {}; {garment} of {cloud} cloud points kept as garment); the garment is not where the strategy expects it",
-        designed[0], designed[1], designed[2], nearest.map_or("none".to_string(), |d| format!("{d:.3} m away"))
+        "fine-tune slot {slot} ({arm} grasp at ({:.3}, {:.3}, {:.3})): no garment point within {} around the designed point (the nearest is {}; {garment} of {cloud} cloud points kept as garment); the garment is not where the strategy expects it",
+        designed[0], designed[1], designed[2], region.describe(), nearest.map_or("none".to_string(), |d| format!("{d:.3} m away"))
     )]
     NoGarment {
         /// The slot.
@@ -85,8 +97,8 @@ pub enum FineTuneError {
         arm: Arm,
         /// The designed point.
         designed: [f64; 3],
-        /// The search radius.
-        radius: f64,
+        /// The search region.
+        region: Envelope,
         /// Points in the frame.
         cloud: usize,
         /// Points kept.
@@ -96,8 +108,8 @@ pub enum FineTuneError {
     },
     /// The correction is outside the verified envelope.
     #[error(
-        "fine-tune slot {slot}: correction ({:+.3}, {:+.3}, {:+.3}) m is outside the verified envelope {envelope:?}; refused (widen the strategy's `fine_tune` max and recompile, or re-grasp)",
-        correction[0], correction[1], correction[2]
+        "fine-tune slot {slot}: correction ({:+.3}, {:+.3}, {:+.3}) m is outside the verified envelope ({}); refused (widen the strategy's `fine_tune` max and recompile, or re-grasp)",
+        correction[0], correction[1], correction[2], envelope.describe()
     )]
     OutsideEnvelope {
         /// The slot.
@@ -155,6 +167,20 @@ pub fn garment_points(
     table_top: f64,
     opts: &FineTuneOptions,
 ) -> Vec<[f64; 3]> {
+    garment_points_in(cloud, camera, designed, [opts.roi_half_extent; 3], grippers, table_top, opts)
+}
+
+/// [`garment_points`] with a region of interest of `roi` half extents (base axes) around
+/// `designed`.
+pub fn garment_points_in(
+    cloud: &[[f64; 3]],
+    camera: &Camera,
+    designed: [f64; 3],
+    roi: [f64; 3],
+    grippers: &[[f64; 3]],
+    table_top: f64,
+    opts: &FineTuneOptions,
+) -> Vec<[f64; 3]> {
     let designed_depth = camera.pose().inverse_transform_point(&Point3::from(designed)).z;
     let pose = camera.pose();
     cloud
@@ -162,7 +188,7 @@ pub fn garment_points(
         .filter(|p| {
             let depth = pose.inverse_transform_point(&Point3::from(**p)).z;
             (depth - designed_depth).abs() <= opts.depth_band
-                && (0..3).all(|i| (p[i] - designed[i]).abs() <= opts.roi_half_extent)
+                && (0..3).all(|i| (p[i] - designed[i]).abs() <= roi[i])
                 && p[2] >= table_top + opts.table_clearance
                 && grippers.iter().all(|g| dist(g, p) > opts.gripper_exclusion)
         })
@@ -174,143 +200,71 @@ fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt()
 }
 
-/// The nearest garment point to the slot's designed point within its search radius, plus the
-/// slot's offset, as a correction checked against the envelope.
+/// Whether `p` lies in the slot's search region around its designed point.
+pub fn in_search(slot: &FineTuneSlot, p: &[f64; 3]) -> bool {
+    let d = [p[0] - slot.designed[0], p[1] - slot.designed[1], p[2] - slot.designed[2]];
+    slot.search.contains(d)
+}
+
+/// The slot's feature among the garment points in its search region (the nearest point to the
+/// designed point, the lowest, or the furthest along a direction), plus the slot's offset, as a
+/// correction (corrected point minus designed point). Whether the correction is inside the
+/// compiled envelope is for [`drape_compiler::correction::verify_correction`] to say.
+pub fn pick(
+    slot: &FineTuneSlot,
+    garment: &[[f64; 3]],
+    cloud_points: usize,
+    holder: Option<[f64; 3]>,
+) -> Result<([f64; 3], [f64; 3]), FineTuneError> {
+    let candidates: Vec<&[f64; 3]> = garment.iter().filter(|p| in_search(slot, p)).collect();
+    let lowest = candidates.iter().min_by(|a, b| a[2].total_cmp(&b[2])).copied().copied();
+    // The corner's band: a fraction of the hanging depth below the gripper that holds the garment
+    // (or below the highest candidate without one).
+    let top = holder.map(|h| h[2]).unwrap_or_else(|| candidates.iter().map(|p| p[2]).fold(f64::MIN, f64::max));
+    let band = lowest.map_or(0.0, |l| CORNER_BAND * (top - l[2]).max(0.0));
+    let score = |p: &[f64; 3]| -> f64 {
+        match slot.feature {
+            Feature::Nearest => -dist(p, &slot.designed),
+            Feature::Lowest => -p[2],
+            Feature::Extreme { direction: d } => p[0] * d[0] + p[1] * d[1] + p[2] * d[2],
+            Feature::Corner => match lowest {
+                Some(l) if p[2] <= l[2] + band => {
+                    ((p[0] - l[0]).powi(2) + (p[1] - l[1]).powi(2)).sqrt() - CORNER_RISE_PENALTY * (p[2] - l[2])
+                }
+                _ => f64::MIN,
+            },
+        }
+    };
+    let picked = candidates.iter().max_by(|a, b| score(a).total_cmp(&score(b))).copied().copied().ok_or(
+        FineTuneError::NoGarment {
+            slot: slot.id,
+            arm: slot.arm,
+            designed: slot.designed,
+            region: slot.search,
+            cloud: cloud_points,
+            garment: garment.len(),
+            nearest: garment.iter().map(|p| dist(p, &slot.designed)).min_by(f64::total_cmp),
+        },
+    )?;
+    let correction: [f64; 3] = std::array::from_fn(|i| picked[i] + slot.offset[i] - slot.designed[i]);
+    if !correction.iter().all(|c| c.is_finite()) {
+        return Err(FineTuneError::OutsideEnvelope { slot: slot.id, correction, envelope: slot.envelope });
+    }
+    Ok((picked, correction))
+}
+
+/// The thesis's rule: [`pick`], refused outside the envelope the compiler verified (for callers
+/// without the run-time verification).
 pub fn propose(
     slot: &FineTuneSlot,
     garment: &[[f64; 3]],
     cloud_points: usize,
 ) -> Result<([f64; 3], [f64; 3]), FineTuneError> {
-    let nearest = garment
-        .iter()
-        .filter(|p| dist(p, &slot.designed) <= slot.search_radius)
-        .min_by(|a, b| dist(a, &slot.designed).total_cmp(&dist(b, &slot.designed)))
-        .copied()
-        .ok_or(FineTuneError::NoGarment {
-            slot: slot.id,
-            arm: slot.arm,
-            designed: slot.designed,
-            radius: slot.search_radius,
-            cloud: cloud_points,
-            garment: garment.len(),
-            nearest: garment.iter().map(|p| dist(p, &slot.designed)).min_by(f64::total_cmp),
-        })?;
-    let correction: [f64; 3] = std::array::from_fn(|i| nearest[i] + slot.offset[i] - slot.designed[i]);
-    if !correction.iter().all(|c| c.is_finite()) || !slot.envelope.contains(correction) {
-        return Err(FineTuneError::OutsideEnvelope { slot: slot.id, correction, envelope: slot.envelope });
-    }
-    Ok((nearest, correction))
-}
-
-/// Where the slot's tagged trajectories are: (step, action) of each, in plan order.
-pub fn tagged(plan: &Plan, slot: usize) -> Vec<(usize, usize)> {
-    let mut out = Vec::new();
-    for (s, step) in plan.steps.iter().enumerate() {
-        for (a, action) in step.actions.iter().enumerate() {
-            if let Action::Move(t) = action
-                && t.fine_tune_slot == Some(slot)
-            {
-                out.push((s, a));
-            }
-        }
-    }
-    out
-}
-
-/// The slot's tagged trajectories shifted by `correction` (which must be inside the envelope) and
-/// re-solved by IK, each waypoint seeded from the nearest verified sample and refused if the
-/// solution is further than `max_seed_distance` from it. The first waypoint of the first
-/// trajectory is where the arm already is and stays as planned (as the compiler verified it).
-pub fn shift(
-    plan: &Plan,
-    slot: &FineTuneSlot,
-    correction: [f64; 3],
-    robot: &Robot,
-    opts: &FineTuneOptions,
-) -> Result<Shifted, FineTuneError> {
+    let (picked, correction) = pick(slot, garment, cloud_points, None)?;
     if !slot.envelope.contains(correction) {
         return Err(FineTuneError::OutsideEnvelope { slot: slot.id, correction, envelope: slot.envelope });
     }
-    let inconsistent = |message: String| FineTuneError::Inconsistent { slot: slot.id, message };
-    let sample = slot.nearest_sample(correction).ok_or_else(|| inconsistent("no verified samples".into()))?;
-    let places = tagged(plan, slot.id);
-    let total: usize = places
-        .iter()
-        .map(|&(s, a)| match &plan.steps[s].actions[a] {
-            Action::Move(t) => t.points.len(),
-            _ => 0,
-        })
-        .sum();
-    if sample.joints.len() != total {
-        return Err(inconsistent(format!(
-            "the verified sample has {} waypoints, the tagged trajectories {total}",
-            sample.joints.len()
-        )));
-    }
-    let chain = robot.arm(slot.arm);
-    let ik = IkOptions { max_restarts: 0, closest_to_seed: true, ..IkOptions::default() };
-    let shift = Vector3::from(correction);
-    let mut out = Vec::new();
-    let mut k = 0;
-    let mut worst: f64 = 0.0;
-    for &(s, a) in &places {
-        let Action::Move(t) = &plan.steps[s].actions[a] else { continue };
-        let mut shifted = t.clone();
-        for p in shifted.points.iter_mut() {
-            let index = k;
-            k += 1;
-            if index == 0 {
-                continue;
-            }
-            let Some(point) = (match slot.arm {
-                Arm::Left => p.left.as_mut(),
-                Arm::Right => p.right.as_mut(),
-            }) else {
-                return Err(inconsistent(format!(
-                    "a tagged trajectory of step {s} does not move the {} arm",
-                    slot.arm
-                )));
-            };
-            let mut pose = point.pose.to_isometry();
-            pose.translation.vector += shift;
-            let seed = sample.joints[index];
-            let solution = chain.solve_ik(&IkTarget::full(pose), &seed, &ik).map_err(|e| FineTuneError::Ik {
-                slot: slot.id,
-                waypoint: index,
-                message: e.to_string(),
-            })?;
-            let d = joint_distance(&solution.joints, &seed);
-            if d > opts.max_seed_distance {
-                return Err(FineTuneError::Ik {
-                    slot: slot.id,
-                    waypoint: index,
-                    message: format!(
-                        "solves {d:.3} rad away from its verified seed (limit {:.3} rad)",
-                        opts.max_seed_distance
-                    ),
-                });
-            }
-            worst = worst.max(d);
-            // The designed orientation exactly, the position shifted (no round trip through a
-            // rotation matrix).
-            let mut shifted_pose = point.pose;
-            for (p, c) in shifted_pose.position.iter_mut().zip(correction) {
-                *p += c;
-            }
-            *point = ArmPoint { joints: solution.joints, pose: shifted_pose };
-        }
-        out.push(((s, a), shifted));
-    }
-    Ok(Shifted { trajectories: out, seed_correction: sample.correction, max_seed_distance: worst })
+    Ok((picked, correction))
 }
 
-/// A slot's trajectories after [`shift`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct Shifted {
-    /// Each tagged trajectory, by (step, action) in the plan, shifted and re-solved.
-    pub trajectories: Vec<((usize, usize), Trajectory)>,
-    /// The verified sample the IK was seeded from.
-    pub seed_correction: [f64; 3],
-    /// Largest joint distance of a re-solved waypoint from its seed, radians.
-    pub max_seed_distance: f64,
-}
+pub use drape_compiler::correction::tagged;

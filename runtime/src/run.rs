@@ -260,6 +260,9 @@ pub fn run_sim(
         }
     };
     let execution = Executor::new(plan, robot, workcell, opts.executor).run(&mut backend, &mut trace);
+    for g in backend.grasp_truth() {
+        trace.write(Record::Note { step: None, message: format!("simulator ground truth: {g}") })?;
+    }
     let settled = backend.settle(opts.end_settle);
     let after = backend.coverage().map(|c| c.ratio);
     let (name, reason, step) = match (&execution.outcome, settled) {

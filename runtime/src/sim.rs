@@ -138,6 +138,34 @@ pub fn prepare_observed(
     Ok(Prepared { world, coverage_before, caught, settled })
 }
 
+/// What a simulated grasp really caught (simulator ground truth, for authors reading a run).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraspTruth {
+    /// The gripper.
+    pub arm: Arm,
+    /// Mean flat coordinates of the caught vertices, metres from the flat garment's lower-left
+    /// corner (as `drape sim segments` draws them).
+    pub flat: [f64; 2],
+    /// Distance from there to the nearest corner of the flat garment's bounding box, metres.
+    pub corner_distance: f64,
+    /// Vertices caught.
+    pub vertices: usize,
+}
+
+impl std::fmt::Display for GraspTruth {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "the {} gripper caught {} vertices at flat ({:.2}, {:.2}) m, {:.0} cm from a corner",
+            self.arm,
+            self.vertices,
+            self.flat[0],
+            self.flat[1],
+            self.corner_distance * 100.0
+        )
+    }
+}
+
 /// The simulated Baxter.
 pub struct SimBackend {
     world: World,
@@ -148,6 +176,7 @@ pub struct SimBackend {
     noise: Noise,
     rng: rand_chacha::ChaCha8Rng,
     held: bool,
+    grasps: Vec<GraspTruth>,
 }
 
 fn sim_err(e: SimError) -> BackendError {
@@ -218,7 +247,30 @@ impl SimBackend {
             noise: Noise::XTION,
             rng: drape_sim::seeded_rng(seed ^ 0x5EED_CA3E),
             held: false,
+            grasps: Vec::new(),
         })
+    }
+
+    /// What each grasp of the run caught (ground truth).
+    pub fn grasp_truth(&self) -> &[GraspTruth] {
+        &self.grasps
+    }
+
+    fn record_grasp(&mut self, arm: Arm) {
+        let held = self.world.held(arm);
+        if held.is_empty() {
+            return;
+        }
+        let g = self.world.garment();
+        let flat = g.flat();
+        let n = held.len() as f64;
+        let m = held.iter().fold([0.0, 0.0], |a, v| [a[0] + flat[*v as usize][0] / n, a[1] + flat[*v as usize][1] / n]);
+        let [w, h] = g.flat_size();
+        let corner_distance = [[0.0, 0.0], [w, 0.0], [0.0, h], [w, h]]
+            .iter()
+            .map(|c: &[f64; 2]| ((c[0] - m[0]).powi(2) + (c[1] - m[1]).powi(2)).sqrt())
+            .fold(f64::INFINITY, f64::min);
+        self.grasps.push(GraspTruth { arm, flat: m, corner_distance, vertices: held.len() });
     }
 
     /// The world.
@@ -296,25 +348,38 @@ impl RobotBackend for SimBackend {
         &mut self,
         arm: Arm,
         command: GripperCommand,
-        _tolerances: &Tolerances,
+        tolerances: &Tolerances,
     ) -> Result<GripperState, BackendError> {
-        let close_time = self.world.settings().close_time;
-        let state = match command {
-            GripperCommand::Close => {
-                let caught = self.world.close_gripper(arm).map_err(sim_err)?;
-                let holds = !self.world.held(arm).is_empty();
-                // Baxter's fingers stop on cloth: a little open when they hold something.
-                let _ = caught;
-                GripperState { opening: if holds { 0.1 } else { 0.0 }, gripping: holds, moving: false }
-            }
-            GripperCommand::Open => {
-                self.world.open_gripper(arm).map_err(sim_err)?;
-                GripperState { opening: 1.0, gripping: false, moving: false }
-            }
-        };
-        self.world.advance(close_time).map_err(sim_err)?;
-        *self.grippers.get_mut(arm) = state;
-        Ok(state)
+        let states = self.grippers(&[arm], command, tolerances)?;
+        states.into_iter().next().ok_or_else(|| BackendError::Disconnected("the simulator lost a gripper".into()))
+    }
+
+    fn grippers(
+        &mut self,
+        arms: &[Arm],
+        command: GripperCommand,
+        _tolerances: &Tolerances,
+    ) -> Result<Vec<GripperState>, BackendError> {
+        // All fingers move in the same simulator step, then the world runs on once.
+        let mut states = Vec::new();
+        for &arm in arms {
+            let state = match command {
+                GripperCommand::Close => {
+                    self.world.close_gripper(arm).map_err(sim_err)?;
+                    self.record_grasp(arm);
+                    let holds = !self.world.held(arm).is_empty();
+                    GripperState { opening: if holds { 0.1 } else { 0.0 }, gripping: holds, moving: false }
+                }
+                GripperCommand::Open => {
+                    self.world.open_gripper(arm).map_err(sim_err)?;
+                    GripperState { opening: 1.0, gripping: false, moving: false }
+                }
+            };
+            *self.grippers.get_mut(arm) = state;
+            states.push(state);
+        }
+        self.world.advance(self.world.settings().close_time).map_err(sim_err)?;
+        Ok(states)
     }
 
     fn depth_frame(&mut self, camera: CameraRole) -> Result<DepthFrame, BackendError> {

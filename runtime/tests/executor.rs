@@ -107,7 +107,7 @@ fn sheet(bottom: [f64; 3]) -> Vec<[f64; 3]> {
     out
 }
 
-const DESIGNED: [f64; 3] = [0.60, 0.10, -0.05];
+const DESIGNED: [f64; 3] = [0.60, 0.30, -0.05];
 
 fn setup(envelope: Envelope, offset: [f64; 3]) -> (Robot, Workcell, Plan) {
     let (robot, cell) = support::robot_cell();
@@ -139,6 +139,7 @@ fn a_correction_inside_the_envelope_is_applied_and_re_solved() {
     let expected = [0.03, 0.0, 0.02];
     assert!((0..3).all(|i| (c.correction[i] - expected[i]).abs() < 0.006), "{c:?}");
     assert!(c.max_seed_distance < 0.35);
+    assert!(c.inside_compiled_envelope);
     // The approach ends where the correction says: FK of the last joints sent.
     let approach = &mock.sent[1];
     let q = approach.points.last().unwrap().left.as_ref().unwrap().joints;
@@ -160,14 +161,36 @@ fn a_correction_inside_the_envelope_is_applied_and_re_solved() {
 }
 
 #[test]
-fn a_correction_outside_the_envelope_is_refused_and_nothing_moves() {
+fn a_correction_outside_the_compiled_envelope_is_verified_at_run_time() {
+    // Verified at compile time: 3 cm; the garment is 5 cm away (inside the 10 cm search).
     let (robot, cell, plan) = setup(Envelope::Sphere { radius: 0.03 }, [0.0; 3]);
     let bottom = [DESIGNED[0] + 0.05, DESIGNED[1], DESIGNED[2]];
+    let mut mock = Mock::new(&plan, sheet(bottom));
+    let (exec, records) = run(&plan, &robot, &cell, &mut mock);
+    assert_eq!(exec.outcome, Outcome::Completed, "{records:#?}");
+    let c = &exec.corrections[0];
+    assert!(!c.inside_compiled_envelope && c.collision_checks > 0, "{c:?}");
+    assert!((c.correction[0] - 0.05).abs() < 0.006, "{c:?}");
+    // What was sent is where the correction says, within the IK tolerance.
+    let q = mock.sent[1].points.last().unwrap().left.as_ref().unwrap().joints;
+    let p = robot.arm(Arm::Left).fk(&q).translation.vector;
+    assert!((0..3).all(|i| (p[i] - c.corrected[i]).abs() < 1e-3), "{p:?} vs {:?}", c.corrected);
+}
+
+#[test]
+fn a_correction_that_fails_the_run_time_checks_is_refused_and_nothing_moves() {
+    // A search region so large that the "garment" found is 35 cm nearer the robot and low: the
+    // shifted grasp would drive the arm into the robot's head and the run-time verification
+    // refuses it before the arm moves.
+    let (robot, cell, mut plan) = setup(Envelope::Sphere { radius: 0.03 }, [0.0; 3]);
+    plan.fine_tune_slots[0].search = Envelope::Sphere { radius: 1.0 };
+    let bottom = [DESIGNED[0] - 0.35, DESIGNED[1] - 0.25, DESIGNED[2] - 0.1];
     let mut mock = Mock::new(&plan, sheet(bottom));
     let (exec, _) = run(&plan, &robot, &cell, &mut mock);
     let Outcome::Aborted { step, reason } = &exec.outcome else { panic!("{exec:?}") };
     assert_eq!(*step, Some(0));
-    assert!(reason.contains("outside the verified envelope"), "{reason}");
+    assert!(reason.contains("fails verification") && reason.contains("collide"), "{reason}");
+    assert!(reason.contains("refused, nothing moved"), "{reason}");
     assert!(mock.held && mock.sent.is_empty());
 }
 
@@ -179,7 +202,8 @@ fn the_thesis_rule_is_a_box_envelope_with_an_offset() {
         step: 0,
         arm: Arm::Left,
         designed: DESIGNED,
-        search_radius: 0.5,
+        feature: drape_compiler::plan::Feature::Nearest,
+        search: Envelope::Sphere { radius: 0.5 },
         offset: [0.0, 0.0, 0.05],
         envelope: Envelope::Box { half_extents: [0.3, 0.3, 0.3] },
         verified: drape_compiler::plan::VerifiedEnvelope {
@@ -198,7 +222,7 @@ fn the_thesis_rule_is_a_box_envelope_with_an_offset() {
     assert!(drape_runtime::finetune::propose(&slot, &[[DESIGNED[0], DESIGNED[1], DESIGNED[2] - 0.27]], 1).is_ok());
     assert!(drape_runtime::finetune::propose(&slot, &[[DESIGNED[0], DESIGNED[1], DESIGNED[2] + 0.27]], 1).is_err());
     // Nothing within the search radius: stop, say so.
-    let tight = drape_compiler::plan::FineTuneSlot { search_radius: 0.1, ..slot };
+    let tight = drape_compiler::plan::FineTuneSlot { search: Envelope::Sphere { radius: 0.1 }, ..slot };
     let e = drape_runtime::finetune::propose(&tight, &near, 2).unwrap_err();
     assert!(e.to_string().contains("no garment point within"), "{e}");
 }

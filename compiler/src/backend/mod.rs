@@ -42,7 +42,7 @@ use crate::target::Target;
 use crate::{Options, Report, check};
 
 /// Settings of the back end; the defaults are what `drape compile` and `drape check` use.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct BackendOptions {
     /// Run the kinematic checks at all (`drape check --no-kinematics` turns them off).
     pub kinematics: bool,
@@ -961,18 +961,15 @@ impl<'a> Lowerer<'a> {
         }
         if let (Some(slot), Some(ft)) = (slot, &g.fine_tune) {
             let verified = self.verify_envelope(slot, g.arm, &o, ft, &trajs, &names);
-            let envelope = match ft.max_correction {
-                ir::Correction::Sphere { radius } => plan::Envelope::Sphere { radius },
-                ir::Correction::Box { half_extents } => plan::Envelope::Box { half_extents },
-            };
             self.slots.push(plan::FineTuneSlot {
                 id: slot,
                 step: index,
                 arm: g.arm,
                 designed: g.target.position,
-                search_radius: ft.search_radius,
+                feature: ft.feature,
+                search: ft.search.into(),
                 offset: ft.offset,
-                envelope,
+                envelope: ft.max_correction.into(),
                 verified,
             });
         }

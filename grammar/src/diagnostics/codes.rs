@@ -300,6 +300,18 @@ codes! {
         example: "tune snap = search 0 cm",
         fix: "Give a value in the range the message states.",
     },
+    /// `pick` names no feature drape knows.
+    UnknownFeature = ("E0215", "unknown-feature", Error) {
+        summary: "`pick` names an unknown grasp feature, or `extreme` without a direction",
+        what: "A fine-tune's `pick` says which point of the garment's point cloud the grasp takes: \
+               `pick nearest` (the thesis's rule: the cloud point nearest the designed point), \
+               `pick lowest` (the lowest point, the thesis's second grasping point) or \
+               `pick extreme DIRECTION` (the point furthest along DIRECTION, e.g. a hanging \
+               garment's side); only points inside the `search` region count.",
+        why: "The runtime must know which rule to apply to the cloud; an unknown name has none.",
+        example: "grasp left at right + (0, 0, -40 cm) pointing right fine_tune pick lowest_point search 20 cm",
+        fix: "Use `nearest`, `lowest` or `extreme DIRECTION`.",
+    },
     /// An import that is never used.
     UnusedImport = ("W0201", "unused-import", Warning) {
         summary: "an imported name is never used",

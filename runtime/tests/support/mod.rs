@@ -59,8 +59,22 @@ fn step(index: usize, kind: StepKind, label: &str, actions: Vec<Action>) -> Step
 /// Where each arm starts: the right holds the garment at the lift pose, the left waits beside
 /// the table.
 pub fn start_joints(robot: &Robot) -> PerArm<[f64; 7]> {
-    let right = ik(robot, Arm::Right, &down([0.55, 0.01, 0.40]), &robot.arm(Arm::Right).mid_range());
     let left = ik(robot, Arm::Left, &down([0.60, 0.45, 0.10]), &robot.arm(Arm::Left).mid_range());
+    // Collision-free, as a compiled plan's start is (the run-time checks of corrections see it).
+    let (_, cell) = robot_cell();
+    let model = drape_robot::CollisionModel::with_workcell(robot, &cell);
+    let opts = IkOptions { closest_to_seed: true, ..IkOptions::default() };
+    let right = model
+        .solve_ik_collision_free(
+            Arm::Right,
+            &IkTarget::full(down([0.55, 0.01, 0.40])),
+            &robot.arm(Arm::Right).mid_range(),
+            &left,
+            &opts,
+            50,
+        )
+        .unwrap_or_else(|e| panic!("{e}"))
+        .joints;
     PerArm { left, right }
 }
 
@@ -68,7 +82,15 @@ pub fn start_joints(robot: &Robot) -> PerArm<[f64; 7]> {
 /// down in `n` pieces (joints solved along the line, each seeded from the previous).
 fn grasp_waypoints(robot: &Robot, from: [f64; 7], target: [f64; 3], n: usize) -> Vec<[f64; 7]> {
     let above = [target[0], target[1], target[2] + 0.10];
-    let mut q = ik(robot, Arm::Left, &down(above), &from);
+    // Collision-free (elbow down), as the compiler would solve it.
+    let (_, cell) = robot_cell();
+    let model = drape_robot::CollisionModel::with_workcell(robot, &cell);
+    let right = start_joints(robot).right;
+    let opts = IkOptions { closest_to_seed: true, ..IkOptions::default() };
+    let mut q = model
+        .solve_ik_collision_free(Arm::Left, &IkTarget::full(down(above)), &from, &right, &opts, 50)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .joints;
     let mut out = vec![from, q];
     for k in 1..=n {
         let s = k as f64 / n as f64;
@@ -165,7 +187,8 @@ pub fn grasp_plan(
         step: 0,
         arm: Arm::Left,
         designed,
-        search_radius: 0.10,
+        feature: drape_compiler::plan::Feature::Nearest,
+        search: Envelope::Sphere { radius: 0.10 },
         offset,
         envelope,
         verified: VerifiedEnvelope { resolution, samples },
