@@ -82,6 +82,61 @@ fn next_motion(plan: &Plan, after: (usize, usize), arm: Arm) -> Option<&Trajecto
     })
 }
 
+/// How much of the correction each waypoint of `t` takes: all of it, or with `ramp` in proportion
+/// to the distance the arm has travelled along `t` (0 at its start, 1 at its end).
+fn ramp_fractions(t: &Trajectory, arm: Arm, ramp: bool) -> Vec<f64> {
+    if !ramp {
+        return vec![1.0; t.points.len()];
+    }
+    let pos: Vec<[f64; 3]> = t.points.iter().map(|p| p.arm(arm).map_or([0.0; 3], |a| a.pose.position)).collect();
+    let mut acc = vec![0.0];
+    for w in pos.windows(2) {
+        let d = ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2) + (w[1][2] - w[0][2]).powi(2)).sqrt();
+        acc.push(acc.last().copied().unwrap_or(0.0) + d);
+    }
+    let total = acc.last().copied().unwrap_or(0.0);
+    if total <= 1e-9 {
+        return vec![1.0; t.points.len()];
+    }
+    acc.into_iter().map(|d| d / total).collect()
+}
+
+/// The other arm's joints when the trajectory at `to` starts, walking the plan from `from` with the
+/// other arm at `other` there.
+fn other_arm_at(plan: &Plan, from: (usize, usize), to: (usize, usize), arm: Arm, mut other: Joints) -> Joints {
+    for (s, step) in plan.steps.iter().enumerate().skip(from.0) {
+        for (a, action) in step.actions.iter().enumerate() {
+            if (s, a) < from {
+                continue;
+            }
+            if (s, a) >= to {
+                return other;
+            }
+            if let Action::Move(t) = action
+                && let Some(p) = t.points.last().and_then(|p| p.arm(arm.other()))
+            {
+                other = p.joints;
+            }
+        }
+    }
+    other
+}
+
+/// The joints `arm` was last sent to before step `step` (the plan's start when none).
+pub fn joints_before(plan: &Plan, step: usize, arm: Arm) -> Joints {
+    let mut q = *plan.start.joints.get(arm);
+    for st in plan.steps.iter().take(step) {
+        for action in &st.actions {
+            if let Action::Move(t) = action
+                && let Some(p) = t.points.last().and_then(|p| p.arm(arm))
+            {
+                q = p.joints;
+            }
+        }
+    }
+    q
+}
+
 fn lerp(a: &Joints, b: &Joints, u: f64) -> Joints {
     std::array::from_fn(|i| a[i] + (b[i] - a[i]) * u)
 }
@@ -193,19 +248,26 @@ pub fn verify_correction(
     let mut ck = Checker { slot, c: correction, robot, collision, opts, other, checks: 0 };
     let local = IkOptions { max_restarts: 0, closest_to_seed: true, ..IkOptions::default() };
     let global = IkOptions { max_restarts: 30, closest_to_seed: true, ..IkOptions::default() };
-    let shift = Vector3::from(correction);
     let mut out = Vec::new();
     let mut k = 0;
     let mut prev = current;
     let mut worst: f64 = 0.0;
-    for (&(s, a), t) in places.iter().zip(&trajectories) {
+    let mut walked = (slot.step, 0);
+    for (t_index, (&(s, a), t)) in places.iter().zip(&trajectories).enumerate() {
+        // The other arm where it is when this trajectory starts (it may have moved in between).
+        ck.other = other_arm_at(plan, walked, (s, a), slot.arm, ck.other);
+        walked = (s, a);
         let mut shifted = (*t).clone();
         let cartesian = t.motion == crate::plan::Motion::Cartesian;
         let n = shifted.points.len();
+        let ramp = ramp_fractions(t, slot.arm, slot.ramp && t_index == 0);
         for i in 0..n {
             let index = k;
             k += 1;
             let what = format!("waypoint {index} of step {s}");
+            if let Some(o) = shifted.points[i].arm(slot.arm.other()) {
+                ck.other = o.joints;
+            }
             let Some(point) = (match slot.arm {
                 Arm::Left => shifted.points[i].left.as_mut(),
                 Arm::Right => shifted.points[i].right.as_mut(),
@@ -213,17 +275,21 @@ pub fn verify_correction(
                 return Err(ck.refuse(what, format!("a tagged trajectory does not move the {} arm", slot.arm)));
             };
             if index == 0 {
-                // Where the arm is: the free-space motion from here is checked at the next waypoint.
+                // Where the arm is: the motion from here is checked at the next waypoint.
                 *point = ArmPoint { joints: current, pose: Pose::from_isometry(&chain.fk(&current)) };
                 continue;
             }
+            let c: [f64; 3] = std::array::from_fn(|j| correction[j] * ramp[i]);
             let mut pose = point.pose.to_isometry();
-            pose.translation.vector += shift;
+            pose.translation.vector += Vector3::from(c);
             let target = IkTarget::full(pose);
             let seed = sample.joints[index];
+            // Along a straight line, continuity first: seeded from the previous waypoint; else
+            // from the nearest verified sample.
+            let (first, second) = if i > 0 && cartesian { (prev, seed) } else { (seed, prev) };
             let q = chain
-                .solve_ik(&target, &seed, &local)
-                .or_else(|_| chain.solve_ik(&target, &prev, &local))
+                .solve_ik(&target, &first, &local)
+                .or_else(|_| chain.solve_ik(&target, &second, &local))
                 .or_else(|_| chain.solve_ik(&target, &seed, &global))
                 .map_err(|f| {
                     ck.refuse(
@@ -262,7 +328,7 @@ pub fn verify_correction(
             }
             ck.motion(&prev, &q, &what)?;
             let mut shifted_pose = point.pose;
-            for (p, c) in shifted_pose.position.iter_mut().zip(correction) {
+            for (p, c) in shifted_pose.position.iter_mut().zip(c) {
                 *p += c;
             }
             *point = ArmPoint { joints: q, pose: shifted_pose };

@@ -251,8 +251,16 @@ pub struct Stretch {
     pub axis: Vec3,
     /// Separation along the axis before, metres.
     pub from_separation: f64,
-    /// Separation along the axis after, metres.
+    /// Separation along the axis after, metres (for a span-relative stretch, the middle of the
+    /// range the runtime may choose from).
     pub to_separation: f64,
+    /// `to P% of span`: the fraction of the cloth's length between the grippers, measured at run
+    /// time, that the separation becomes (between `from_separation` and `max_separation`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub span_fraction: Option<f64>,
+    /// The largest separation a span-relative stretch may reach (the garment's max_stretch).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_separation: Option<f64>,
     /// m/s.
     pub speed: Option<f64>,
     /// Straight-line motion of each gripper (orientations unchanged).

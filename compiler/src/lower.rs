@@ -368,10 +368,52 @@ impl<'a, 'l> Lowerer<'a, 'l> {
             }
             Stmt::Stretch { amount, along, speed } => {
                 let axis = eval_direction(self.db, self.memo, cx, along);
+                let mut span_fraction = None;
                 let value = match &amount.node {
                     StretchAmount::To(v) => {
                         eval_positive(self.db, self.memo, cx, v, Kind::Length, "the separation", false)
                             .map(|v| (true, v))
+                    }
+                    StretchAmount::ToSpan(pct) => {
+                        let f = pct.node.parse::<f64>().ok().filter(|p| *p > 0.0 && *p <= 100.0).map(|p| p / 100.0);
+                        match (f, self.max_stretch) {
+                            (Some(f), Some((max, _, _))) => {
+                                span_fraction = Some(f);
+                                Ok((true, max))
+                            }
+                            // A routine checked on its own: the strategies that call it know the shape.
+                            (Some(f), None) if self.shape.is_none() => {
+                                span_fraction = Some(f);
+                                Ok((true, 0.0))
+                            }
+                            (None, _) => {
+                                self.db.report(
+                                    Diagnostic::new(
+                                        Code::InvalidValue,
+                                        format!("{}% of the span is not a fraction of it", pct.node),
+                                    )
+                                    .with_primary(file, pct.span, "must be more than 0% and at most 100%")
+                                    .with_help(
+                                        "stretch to 80% of span: the grippers end at 80% of the cloth between them",
+                                    ),
+                                );
+                                Err(crate::eval::Fail::Bad)
+                            }
+                            (Some(_), None) => {
+                                let shape = self.shape.map_or_else(|| "this shape".to_string(), |s| s.to_string());
+                                self.db.report(
+                                    Diagnostic::new(
+                                        Code::InvalidValue,
+                                        format!("a span-relative stretch needs the {shape}'s max_stretch"),
+                                    )
+                                    .with_primary(file, amount.span, "how far apart may the grippers go?")
+                                    .with_help(format!(
+                                        "add `garment {shape} {{ max_stretch 95 cm }}` to the shared module: the runtime stretches at most that far"
+                                    )),
+                                );
+                                Err(crate::eval::Fail::Bad)
+                            }
+                        }
                     }
                     StretchAmount::By(v) => {
                         eval_positive(self.db, self.memo, cx, v, Kind::Length, "the stretch distance", false)
@@ -427,7 +469,14 @@ impl<'a, 'l> Lowerer<'a, 'l> {
                     return;
                 }
                 let current = s0.abs();
-                let target = if is_to { value } else { current + value };
+                // A span-relative stretch is designed to the middle of what it may reach: from
+                // here to the garment's max_stretch (the runtime picks within that range).
+                let max_separation = span_fraction.map(|_| value.max(current));
+                let target = match max_separation {
+                    Some(max) => (current + max) / 2.0,
+                    None if is_to => value,
+                    None => current + value,
+                };
                 if target < current - 1e-9 {
                     self.rule(
                         Diagnostic::new(
@@ -454,8 +503,15 @@ impl<'a, 'l> Lowerer<'a, 'l> {
                 let mut motion = PerArm { left: Segment { start: l, end: l }, right: Segment { start: r, end: r } };
                 motion.get_mut(plus).end = p_plus;
                 motion.get_mut(minus).end = p_minus;
-                let action =
-                    Action::Stretch(Stretch { axis, from_separation: current, to_separation: target, speed, motion });
+                let action = Action::Stretch(Stretch {
+                    axis,
+                    from_separation: current,
+                    to_separation: target,
+                    span_fraction,
+                    max_separation,
+                    speed,
+                    motion,
+                });
                 self.push_step(Some(action), file, s.span);
                 self.check_stretch(file, s.span, before);
             }

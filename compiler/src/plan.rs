@@ -354,6 +354,19 @@ pub enum Feature {
     /// corner up to a corner adjacent to the held one: following the outline from the lowest
     /// point, that is the third grasping point (thesis Fig. 6.2).
     Corner,
+    /// Not a point but a separation: how far apart the two grippers holding the garment should be,
+    /// `fraction` of the cloth's length between them (estimated at run time from how much the
+    /// garment sags between them). The correction moves the slot's arm along `axis` (unit, from the
+    /// other gripper towards it).
+    Span {
+        /// The fraction of the cloth's length (0 < fraction <= 1).
+        fraction: f64,
+        /// Unit vector in `base`.
+        axis: [f64; 3],
+        /// The separation the plan was designed to (along `axis`, metres): the correction is the
+        /// chosen separation minus this.
+        designed_separation: f64,
+    },
 }
 
 /// Height band of [`Feature::Corner`], as a fraction of the hanging depth.
@@ -373,6 +386,7 @@ impl Feature {
             Feature::Lowest => "lowest".into(),
             Feature::Extreme { direction: d } => format!("extreme ({:.2}, {:.2}, {:.2})", d[0], d[1], d[2]),
             Feature::Corner => "corner".into(),
+            Feature::Span { fraction, .. } => format!("{:.0}% of span", fraction * 100.0),
         }
     }
 }
@@ -421,6 +435,12 @@ pub struct FineTuneSlot {
     pub envelope: Envelope,
     /// The grid of corrections the compiler verified.
     pub verified: VerifiedEnvelope,
+    /// Whether the first tagged trajectory is shifted in proportion to how far along it each
+    /// waypoint is (a stretch that ends the correction further on), the later ones by the whole
+    /// correction; otherwise every tagged waypoint but the very first is shifted by the whole
+    /// correction (a grasp).
+    #[serde(default)]
+    pub ramp: bool,
 }
 
 /// Evidence that a slot's whole envelope is reachable and collision-free.
@@ -703,6 +723,7 @@ mod tests {
                 offset: [0.0, 0.0, 0.01],
                 envelope: Envelope::Sphere { radius: 0.05 },
                 verified: VerifiedEnvelope { resolution: 0.01, samples: vec![sample] },
+                ramp: false,
             }],
         }
     }

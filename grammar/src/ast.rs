@@ -357,6 +357,9 @@ pub enum MaxValue {
 pub enum StretchAmount {
     /// Final separation along the axis.
     To(Node<Scalar>),
+    /// `to P% of span`: a fraction of the cloth's length between the grippers, measured at run
+    /// time (the percent as written, e.g. `80`).
+    ToSpan(Node<String>),
     /// Increase of the separation.
     By(Node<Scalar>),
 }

@@ -309,6 +309,7 @@ fn stmt_parts(s: &Stmt, span: Span) -> Vec<(String, Span)> {
         Stmt::Stretch { amount, along, speed } => {
             let amount_text = match &amount.node {
                 StretchAmount::To(v) => format!("to {}", scalar(v)),
+                StretchAmount::ToSpan(p) => format!("to {}% of span", p.node),
                 StretchAmount::By(v) => format!("by {}", scalar(v)),
             };
             let head =

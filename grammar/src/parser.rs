@@ -95,7 +95,9 @@ fn rule_phrase(rule: Rule) -> Option<&'static str> {
         R::advance => "`advance LENGTH`",
         R::slide_over => "`over table.EDGE`",
         R::table_ref => "a table edge such as `table.near_edge`",
-        R::stretch_to | R::stretch_by => "`to SEPARATION` or `by DISTANCE`",
+        R::stretch_to | R::stretch_by => "`to SEPARATION`, `to P% of span` or `by DISTANCE`",
+        R::span_fraction => "`P% of span`",
+        R::percent => "a percentage such as `80%`",
         R::via => "`via POSE, ...`",
         R::move_target | R::move_to | R::move_by => "`ARM to POSE` or `ARM by VECTOR`",
         R::tuple => "a tuple such as `(55 cm, 1 cm, 40 cm)`",
@@ -152,6 +154,8 @@ fn keyword_of(rule: Rule) -> Option<(&'static str, &'static str)> {
         R::k_fine_tune => ("fine_tune", "`fine_tune`"),
         R::k_search => ("search", "`search`"),
         R::k_pick => ("pick", "`pick`"),
+        R::k_span => ("span", "`span`"),
+        R::k_of => ("of", "`of`"),
         R::k_max => ("max", "`max`"),
         R::k_offset => ("offset", "`offset`"),
         R::k_release => ("release", "`release`"),
@@ -380,6 +384,8 @@ pub const KEYWORDS: &[&str] = &[
     "fine_tune",
     "search",
     "pick",
+    "span",
+    "of",
     "max",
     "offset",
     "release",
@@ -687,10 +693,15 @@ fn stmt(p: Pair<Rule>) -> Res<Node<Stmt>> {
             let amount_pair = inner.expect()?;
             let aspan = span_of(&amount_pair);
             let arule = amount_pair.as_rule();
-            let value = wrapped_scalar(Inner::of(amount_pair).expect()?)?;
-            let amount = match arule {
-                Rule::stretch_to => StretchAmount::To(value),
-                _ => StretchAmount::By(value),
+            let value = Inner::of(amount_pair).expect()?;
+            let amount = match (arule, value.as_rule()) {
+                (Rule::stretch_to, Rule::span_fraction) => {
+                    let pct = Inner::of(value).expect()?;
+                    let t = text_node(&pct);
+                    StretchAmount::ToSpan(Node::new(t.node.trim_end_matches('%').to_string(), t.span))
+                }
+                (Rule::stretch_to, _) => StretchAmount::To(wrapped_scalar(value)?),
+                _ => StretchAmount::By(wrapped_scalar(value)?),
             };
             let along = direction(inner.expect()?)?;
             let speed = match inner.next() {

@@ -272,10 +272,16 @@ fn stmt() -> impl Strategy<Value = Stmt> {
             clauses: unique_by(c, GraspClause::keyword).into_iter().map(n).collect()
         }),
         arms().prop_map(|a| Stmt::Release { arms: n(a) }),
-        (any::<bool>(), scalar(), direction(), prop::option::of(scalar())).prop_map(|(to, v, d, s)| Stmt::Stretch {
-            amount: n(if to { StretchAmount::To(n(v)) } else { StretchAmount::By(n(v)) }),
-            along: n(d),
-            speed: s.map(n)
+        (0..3u8, scalar(), 1..100u32, direction(), prop::option::of(scalar())).prop_map(|(k, v, pct, d, s)| {
+            Stmt::Stretch {
+                amount: n(match k {
+                    0 => StretchAmount::To(n(v)),
+                    1 => StretchAmount::ToSpan(n(pct.to_string())),
+                    _ => StretchAmount::By(n(v)),
+                }),
+                along: n(d),
+                speed: s.map(n),
+            }
         }),
         (
             prop::option::of(table_ref()),

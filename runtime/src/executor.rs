@@ -166,6 +166,10 @@ pub struct Executor<'a> {
     corrected: HashMap<(usize, usize), Approved>,
     /// Built on the first fine-tune (the run-time checks of corrections).
     collision: Option<CollisionModel>,
+    /// Distance between the gripper points when the second gripper closed on the garment while
+    /// the other held it (the cloth between them hung free then): what span-relative stretches
+    /// measure against.
+    held_span: Option<f64>,
     last_target: PerArm<[f64; 7]>,
     /// Where an arm really is after a fine-tuned trajectory (replaces the next first waypoint).
     entry: PerArm<Option<[f64; 7]>>,
@@ -184,6 +188,7 @@ impl<'a> Executor<'a> {
             opts,
             corrected: HashMap::new(),
             collision: None,
+            held_span: None,
             last_target: plan.start.joints,
             entry: PerArm { left: None, right: None },
             report: Execution {
@@ -444,6 +449,10 @@ impl<'a> Executor<'a> {
         let states = backend.grippers(arms, command, &self.opts.tolerances)?;
         let state = backend.state()?;
         self.observe(&state);
+        if command == GripperCommand::Close && arms.len() == 1 && self.plan_holds_other(step, arms[0]) {
+            let p = |arm: Arm| self.robot.arm(arm).fk(state.joints.get(arm)).translation.vector;
+            self.held_span = Some((p(Arm::Left) - p(Arm::Right)).norm());
+        }
         trace.write(Record::Observed { step, state, max_joint_error: 0.0 })?;
         for (&arm, g) in arms.iter().zip(&states) {
             match command {
@@ -511,10 +520,35 @@ impl<'a> Executor<'a> {
                     &self.opts.fine_tune,
                 );
                 let other = slot.arm.other();
-                let holder = self
-                    .plan_holds_other(step, slot.arm)
-                    .then(|| self.robot.arm(other).fk(state.joints.get(other)).translation.vector.into());
-                let (nearest, c) = finetune::pick(slot, &garment, cloud.len(), holder).map_err(fail)?;
+                let at =
+                    |arm: Arm| -> [f64; 3] { self.robot.arm(arm).fk(state.joints.get(arm)).translation.vector.into() };
+                let (nearest, c) = if let drape_compiler::plan::Feature::Span { axis, .. } = slot.feature {
+                    let (a, b) = (at(slot.arm), at(other));
+                    let now = (0..3).map(|i| (a[i] - b[i]) * axis[i]).sum::<f64>();
+                    let span = self.held_span.ok_or_else(|| {
+                        Stop::Fail(format!(
+                            "step {step}: a span-relative stretch, but the grippers were never seen both closed on the garment; the plan is inconsistent, recompile it"
+                        ))
+                    })?;
+                    let c = finetune::span_correction(slot, span, now).ok_or_else(|| {
+                        Stop::Fail(format!(
+                            "step {step}: the span slot {slot_id} cannot be measured (span {span:.3} m)"
+                        ))
+                    })?;
+                    trace.write(Record::Note {
+                        step: Some(step),
+                        message: format!(
+                            "span slot {slot_id}: the grippers closed {:.1} cm apart on the garment; {} of that apart along the stretch: correction {:+.1} cm",
+                            span * 100.0,
+                            slot.feature.describe(),
+                            (0..3).map(|i| c[i] * axis[i]).sum::<f64>() * 100.0
+                        ),
+                    })?;
+                    (a, c)
+                } else {
+                    let holder = self.plan_holds_other(step, slot.arm).then(|| at(other));
+                    finetune::pick(slot, &garment, cloud.len(), holder).map_err(fail)?
+                };
                 (c, nearest, cloud.len(), garment.len())
             }
         };

@@ -227,6 +227,8 @@ pub fn pick(
             Feature::Nearest => -dist(p, &slot.designed),
             Feature::Lowest => -p[2],
             Feature::Extreme { direction: d } => p[0] * d[0] + p[1] * d[1] + p[2] * d[2],
+            // Not a point feature (see `span_correction`): the designed point stands.
+            Feature::Span { .. } => -dist(p, &slot.designed),
             Feature::Corner => match lowest {
                 Some(l) if p[2] <= l[2] + band => {
                     ((p[0] - l[0]).powi(2) + (p[1] - l[1]).powi(2)).sqrt() - CORNER_RISE_PENALTY * (p[2] - l[2])
@@ -251,6 +253,23 @@ pub fn pick(
         return Err(FineTuneError::OutsideEnvelope { slot: slot.id, correction, envelope: slot.envelope });
     }
     Ok((picked, correction))
+}
+
+/// The correction of a span slot ([`Feature::Span`]): how far the slot's arm moves along the slot's
+/// axis from its designed end so that the grippers end `fraction` of `span` apart, where `span` is
+/// the distance between the two grippers when the second one closed on the garment (the cloth
+/// between them hung free then, so it is at least that long: a towel's edge hangs straight from
+/// its corner, 86-91% of its length in the simulator). Never closer than `now` (their separation
+/// along the axis now), never beyond the verified envelope. Returns the correction.
+pub fn span_correction(slot: &FineTuneSlot, span: f64, now: f64) -> Option<[f64; 3]> {
+    let Feature::Span { fraction, axis, designed_separation } = slot.feature else { return None };
+    if !(span.is_finite() && now.is_finite()) {
+        return None;
+    }
+    let reach = (0..3).map(|i| slot.envelope.half_extents()[i] * axis[i].abs()).fold(0.0, f64::max);
+    let (lo, hi) = (designed_separation - reach, designed_separation + reach);
+    let want = (fraction * span).max(now).clamp(lo, hi);
+    Some(axis.map(|a| a * (want - designed_separation)))
 }
 
 /// The thesis's rule: [`pick`], refused outside the envelope the compiler verified (for callers

@@ -210,6 +210,7 @@ fn the_thesis_rule_is_a_box_envelope_with_an_offset() {
             resolution: 0.3,
             samples: vec![drape_compiler::plan::EnvelopeSample { correction: [0.0; 3], joints: vec![] }],
         },
+        ramp: false,
     };
     let near = [[DESIGNED[0] + 0.25, DESIGNED[1], DESIGNED[2]], [DESIGNED[0] + 0.28, DESIGNED[1], DESIGNED[2]]];
     let (nearest, c) = drape_runtime::finetune::propose(&slot, &near, 2).unwrap();

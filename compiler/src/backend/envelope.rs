@@ -15,7 +15,7 @@ use drape_robot::{IkOptions, Joints};
 use super::{Lowerer, Pending, fmt_cm, ik_target, lerp_q};
 use crate::geometry::add_scaled;
 use crate::ir;
-use crate::plan::{EnvelopeSample, PerArm, Trajectory, VerifiedEnvelope};
+use crate::plan::{Action, Envelope, EnvelopeSample, PerArm, Plan, Trajectory, VerifiedEnvelope};
 
 /// The grid of corrections for an envelope, the centre first, and its spacing.
 pub(crate) fn grid(c: &ir::Correction, resolution: Option<f64>) -> (f64, Vec<[f64; 3]>) {
@@ -57,6 +57,92 @@ struct Failure {
 }
 
 impl Lowerer<'_> {
+    /// Verifies the slots whose corrections are carried through later steps (span-relative
+    /// stretches) on the assembled plan, with exactly the checks the runtime runs
+    /// ([`crate::correction::verify_correction`]), and fills in their verified samples; `E0406`
+    /// where part of the range fails.
+    pub(super) fn verify_carried_slots(&mut self, plan: &mut Plan) {
+        let t0 = Instant::now();
+        for id in 0..plan.fine_tune_slots.len() {
+            if !plan.fine_tune_slots[id].ramp {
+                continue;
+            }
+            let slot = plan.fine_tune_slots[id].clone();
+            let places = crate::correction::tagged(plan, id);
+            let designed: Vec<Joints> = places
+                .iter()
+                .filter_map(|&(s, a)| match &plan.steps[s].actions[a] {
+                    Action::Move(t) => Some(t),
+                    _ => None,
+                })
+                .flat_map(|t| t.points.iter().filter_map(|p| p.arm(slot.arm).map(|a| a.joints)))
+                .collect();
+            let current = crate::correction::joints_before(plan, slot.step, slot.arm);
+            let other = crate::correction::joints_before(plan, slot.step, slot.arm.other());
+            // The designed path is the first sample: every run-time solve is seeded from the
+            // nearest verified one.
+            plan.fine_tune_slots[id].verified = VerifiedEnvelope {
+                resolution: 0.0,
+                samples: vec![EnvelopeSample { correction: [0.0; 3], joints: designed }],
+            };
+            let c = match slot.envelope {
+                Envelope::Sphere { radius } => ir::Correction::Sphere { radius },
+                Envelope::Box { half_extents } => ir::Correction::Box { half_extents },
+            };
+            let (resolution, grid) = grid(&c, self.opts.envelope_resolution);
+            let mut samples = Vec::new();
+            let mut failures = Vec::new();
+            for c in grid {
+                match crate::correction::verify_correction(
+                    plan,
+                    id,
+                    c,
+                    current,
+                    other,
+                    &self.target.robot,
+                    &self.target.collision,
+                    self.opts,
+                ) {
+                    Ok(v) => samples.push(EnvelopeSample {
+                        correction: c,
+                        joints: v
+                            .trajectories
+                            .iter()
+                            .flat_map(|(_, t)| t.points.iter().filter_map(|p| p.arm(slot.arm).map(|a| a.joints)))
+                            .collect(),
+                    }),
+                    Err(e) => failures.push(e),
+                }
+            }
+            let n = samples.len() + failures.len();
+            if let Some(worst) = failures.iter().max_by(|a, b| {
+                let norm = |v: &[f64; 3]| v.iter().map(|x| x * x).sum::<f64>();
+                norm(&a.correction).total_cmp(&norm(&b.correction))
+            }) {
+                let src = self.slot_sources.get(&id).cloned().unwrap_or_else(|| self.src.clone());
+                self.report_at(
+                    &src,
+                    Code::EnvelopeUnreachable,
+                    Some(slot.arm),
+                    format!(
+                        "{} of {n} separations this stretch may choose fail; the worst, {} further: {} ({})",
+                        failures.len(),
+                        fmt_cm(worst.correction),
+                        worst.reason,
+                        worst.at
+                    ),
+                    "part of this stretch's range is unsafe",
+                    "lower the garment's max_stretch, or move the stretch where the arms have room to part",
+                );
+            }
+            if samples.is_empty() {
+                samples = plan.fine_tune_slots[id].verified.samples.clone();
+            }
+            plan.fine_tune_slots[id].verified = VerifiedEnvelope { resolution, samples };
+        }
+        self.stats.envelopes += t0.elapsed().as_secs_f64();
+    }
+
     /// Verifies the envelope of a grasp whose tagged trajectories are `trajs`; reports `E0406`
     /// and records the transition check for the next trajectory.
     pub(super) fn verify_envelope(

@@ -230,7 +230,8 @@ pub fn check_plan_fresh(plan: &Plan, target: &Target) -> Result<(), plan::Stale>
 /// Lowers one checked strategy of `report` against `target`.
 pub fn lower_strategy(strategy: &CheckedStrategy, report: &Report, target: &Target, opts: &BackendOptions) -> Lowered {
     let mut l = Lowerer::new(strategy, report, target, opts);
-    let draft = l.run();
+    let mut draft = l.run();
+    l.verify_carried_slots(&mut draft);
     let plan = if l.failed { None } else { Some(draft.clone()) };
     Lowered { plan, draft, diagnostics: l.diags, stats: l.stats }
 }
@@ -306,6 +307,11 @@ struct Lowerer<'a> {
     line_broken: bool,
     /// The garment's max_stretch while both arms hold it through the current step.
     stretch_limit: Option<f64>,
+    /// A span-relative stretch's slot and arm: every later trajectory of that arm is tagged with it
+    /// until the arm lets go.
+    carry: Option<(usize, Arm)>,
+    /// Where each carried slot's statement is (for its diagnostics after lowering).
+    slot_sources: std::collections::HashMap<usize, (SourceRef, Vec<SourceRef>)>,
 }
 
 impl<'a> Lowerer<'a> {
@@ -325,6 +331,8 @@ impl<'a> Lowerer<'a> {
             pending: None,
             line_broken: false,
             stretch_limit: None,
+            carry: None,
+            slot_sources: std::collections::HashMap::new(),
         }
     }
 
@@ -562,6 +570,7 @@ impl<'a> Lowerer<'a> {
         knots: Vec<Knot>,
         speed: Option<f64>,
     ) -> Trajectory {
+        let slot = slot.or(self.carry.filter(|(_, arm)| moving.contains(arm)).map(|(id, _)| id));
         if let Some(next) = knots.get(1) {
             let (base, next) = (knots[0].q, next.q);
             self.finish_pending(&base, &next);
@@ -899,7 +908,12 @@ impl<'a> Lowerer<'a> {
         match &step.action {
             ir::Action::Grasp(g) => (plan::StepKind::Grasp, self.grasp(index, g)),
             ir::Action::Release { arms } => (
-                plan::StepKind::Release,
+                {
+                    if self.carry.is_some_and(|(_, arm)| arms.contains(&arm)) {
+                        self.carry = None;
+                    }
+                    plan::StepKind::Release
+                },
                 arms.iter().map(|a| A::Gripper { arm: *a, command: plan::GripperCommand::Open }).collect(),
             ),
             ir::Action::Stretch(st) => {
@@ -910,7 +924,17 @@ impl<'a> Lowerer<'a> {
                         (*a, m.start, m.end, step_orientation(step, *a))
                     })
                     .collect();
-                (plan::StepKind::Stretch, vec![A::Move(self.line(&arms, st.speed, None, "stretch"))])
+                let mut actions = Vec::new();
+                let slot = match (st.span_fraction, st.max_separation) {
+                    (Some(fraction), Some(max)) => {
+                        let s = self.span_slot(index, st, fraction, max);
+                        actions.push(A::FineTune { slot: s });
+                        Some(s)
+                    }
+                    _ => None,
+                };
+                actions.push(A::Move(self.line(&arms, st.speed, slot, "stretch")));
+                (plan::StepKind::Stretch, actions)
             }
             ir::Action::Slide(sl) => {
                 let o = |a: Arm| step_orientation(step, a);
@@ -933,6 +957,36 @@ impl<'a> Lowerer<'a> {
             }
             ir::Action::Wait { seconds } => (plan::StepKind::Wait, vec![A::Wait { duration: *seconds }]),
         }
+    }
+
+    /// The slot of a span-relative stretch: the arm on the stretch axis's minus side takes the
+    /// whole change of separation the runtime measures (from `from_separation` to `max`, designed
+    /// to their middle), and carries it through its later motions until it lets go.
+    fn span_slot(&mut self, index: usize, st: &ir::Stretch, fraction: f64, max: f64) -> usize {
+        let l = st.motion.left.end;
+        let r = st.motion.right.end;
+        let minus = if crate::geometry::dot(sub(l, r), st.axis) > 0.0 { Arm::Right } else { Arm::Left };
+        // From the other gripper towards this one.
+        let axis: Vec3 = st.axis.map(|a| -a);
+        let half = (max - st.from_separation) / 2.0;
+        let extent = axis.map(|a| (a * half).abs());
+        let id = self.slots.len();
+        self.slots.push(plan::FineTuneSlot {
+            id,
+            step: index,
+            arm: minus,
+            designed: st.motion.get(minus).end,
+            feature: plan::Feature::Span { fraction, axis, designed_separation: st.to_separation },
+            search: plan::Envelope::Box { half_extents: extent },
+            offset: [0.0; 3],
+            envelope: plan::Envelope::Box { half_extents: extent },
+            // Filled in once the plan is assembled (see `verify_carried_slots`).
+            verified: plan::VerifiedEnvelope { resolution: 0.0, samples: Vec::new() },
+            ramp: true,
+        });
+        self.carry = Some((id, minus));
+        self.slot_sources.insert(id, self.src.clone());
+        id
     }
 
     fn grasp(&mut self, index: usize, g: &ir::Grasp) -> Vec<plan::Action> {
@@ -971,6 +1025,7 @@ impl<'a> Lowerer<'a> {
                 offset: ft.offset,
                 envelope: ft.max_correction.into(),
                 verified,
+                ramp: false,
             });
         }
         let count = trajs.len();

@@ -192,6 +192,7 @@ pub fn grasp_plan(
         offset,
         envelope,
         verified: VerifiedEnvelope { resolution, samples },
+        ramp: false,
     };
     let plan = Plan {
         schema: PLAN_SCHEMA,
