@@ -101,7 +101,7 @@ fn refusals_and_bad_options_move_nothing() {
     // alone, so that the test holds however complete strategies/ becomes.)
     let lib = dir.path().join("lib");
     std::fs::create_dir_all(lib.join("towel")).unwrap();
-    for f in ["common.drape", "workcell.ron", "towel/3.drape", "towel/flatten.drape"] {
+    for f in ["common.drape", "workcell.ron", "towel/3.drape"] {
         std::fs::copy(repo().join("strategies").join(f), lib.join(f)).unwrap();
     }
     let o = drape(&[

@@ -119,7 +119,7 @@ fn stale_and_corrupt_plans_are_reported() {
     // A private copy of the library, so that editing it does not race other tests.
     let lib = dir.path().join("lib");
     std::fs::create_dir_all(lib.join("towel")).unwrap();
-    for f in ["common.drape", "workcell.ron", "towel/3.drape", "towel/flatten.drape"] {
+    for f in ["common.drape", "workcell.ron", "towel/3.drape"] {
         std::fs::copy(library().join(f), lib.join(f)).unwrap();
     }
     let text = std::fs::read_to_string(library().join("workcell.ron"))
