@@ -43,6 +43,8 @@ fn the_simulated_default_prints_the_issue_object_and_leaves_a_trace() {
         "outcome",
         "coverage_before",
         "coverage_after",
+        "dropped",
+        "garment",
         "duration_s",
         "trace",
     ];

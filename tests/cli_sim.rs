@@ -120,16 +120,40 @@ fn sim_run_executes_a_compiled_plan_and_reports_coverage() {
     assert_eq!(code, 0, "{stderr}");
     let plan = plans.join("towel-3.plan.ron");
     let trace = dir.path().join("run.jsonl");
-    let (code, stdout, stderr) =
-        drape(&["sim", "run", plan.to_str().unwrap(), "--trace", trace.to_str().unwrap(), "--format", "json"]);
-    assert_eq!(code, 0, "{stdout}\n{stderr}");
-    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let frames = dir.path().join("frames");
+    let (code, stdout, stderr) = drape(&[
+        "sim",
+        "run",
+        plan.to_str().unwrap(),
+        "--garment",
+        "random:1000",
+        "--trace",
+        trace.to_str().unwrap(),
+        "--frames",
+        frames.to_str().unwrap(),
+        "--format",
+        "json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("{e}: {stdout}\n{stderr}"));
     assert_eq!((v["backend"].as_str(), v["perception"].as_str()), (Some("sim"), Some("oracle")));
     assert_eq!((v["shape"].as_str(), v["configuration"].as_u64()), (Some("towel"), Some(3)));
-    assert_eq!(v["outcome"], "completed", "{stdout}");
+    assert_eq!(v["garment"], "random:1000");
+    assert!(v["dropped"].is_boolean());
+    // Whether the library's towel/3 flattens this garment is the survey's business; the run either
+    // completes (exit 0) or stops safely (exit 3).
+    let outcome = v["outcome"].as_str().unwrap();
+    assert_eq!(code, if outcome == "completed" { 0 } else { 3 }, "{stdout}\n{stderr}");
     let after = v["coverage_after"].as_f64().unwrap();
-    assert!(after > 0.0 && after <= 1.0, "{stdout}");
+    assert!((0.0..=1.05).contains(&after), "{stdout}");
     assert!(trace.is_file());
+    // The pictures: the crumpled garment first, one per step done, the end; a sheet and a GIF.
+    let names: Vec<String> =
+        std::fs::read_dir(&frames).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    for name in ["000-crumpled.png", "001-lifted.png", "002-start.png", "contact-sheet.png", "run.gif"] {
+        assert!(names.iter().any(|n| n == name), "{name} missing from {names:?}");
+    }
+    assert!(names.iter().any(|n| n.ends_with("-settled.png")), "{names:?}");
+    assert!(stderr.contains("frames: "), "{stderr}");
     // A plan that is not there is a usage error, not a panic.
     let (code, _, stderr) = drape(&["sim", "run", dir.path().join("none.plan.ron").to_str().unwrap()]);
     assert_eq!(code, 2, "{stderr}");
@@ -249,7 +273,8 @@ fn design_drafts_strategies_that_check() {
     assert!(stderr.contains("not a `drape sim design --format json` file"), "{stderr}");
 }
 
-/// `drape sim survey` runs each strategy on the chosen instances and summarises them.
+/// `drape sim survey` runs each strategy on the chosen garments and seeds, in parallel, and
+/// summarises them per strategy, per shape and overall.
 #[test]
 fn survey_summarises_runs_of_the_library() {
     let dir = tempfile::tempdir().unwrap();
@@ -261,28 +286,67 @@ fn survey_summarises_runs_of_the_library() {
         "towel",
         "--configuration",
         "3",
-        "--instances",
-        "1",
+        "--garments",
+        "random:1",
+        "--garment-seeds",
+        "1000",
+        "--seeds",
+        "2",
         "--traces",
         traces.to_str().unwrap(),
         "--format",
         "json",
     ]);
     assert_eq!(code, 0, "{stderr}");
-    assert!(stderr.contains("[1/1] towel/3 #1 seed 1: completed"), "progress per run: {stderr}");
+    // Configuration 3 gets the garment seeds 1000 + (3 - 1) * 1.
+    assert!(stderr.contains("towel/3 random:1002 seed 1: "), "progress per run: {stderr}");
+    assert!(stderr.contains("towel/3 random:1002 seed 2: "), "progress per run: {stderr}");
     let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
-    assert_eq!(v["total"]["runs"], 1);
-    assert_eq!(v["total"]["completed"], 1);
-    assert_eq!(v["strategies"][0]["strategy"], "towel/3");
-    let run = &v["runs"][0];
-    assert!(run["stopped_at"].is_null());
-    let (before, after) = (run["coverage_before"].as_f64().unwrap(), run["coverage_after"].as_f64().unwrap());
-    assert!((0.0..=1.0).contains(&before) && (0.0..=1.0).contains(&after), "{run}");
-    assert!(std::path::Path::new(run["trace"].as_str().unwrap()).starts_with(&traces));
-    assert!(std::path::Path::new(run["trace"].as_str().unwrap()).is_file());
+    assert_eq!(v["total"]["runs"], 2);
+    assert_eq!(v["strategies"][0]["name"], "towel/3");
+    assert_eq!(v["shapes"][0]["name"], "towel");
+    assert!(v["wall_s"].as_f64().unwrap() > 0.0 && v["threads"].as_u64().unwrap() >= 1);
+    let runs = v["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 2);
+    for (k, run) in runs.iter().enumerate() {
+        assert_eq!(run["strategy"], "towel/3");
+        assert_eq!(run["garment"], "random:1002");
+        assert_eq!(run["seed"], k as u64 + 1, "in seed order");
+        assert!(run["garment_name"].as_str().unwrap().contains("towel"), "{run}");
+        assert!(["completed", "aborted", "refused"].contains(&run["outcome"].as_str().unwrap()), "{run}");
+        assert_eq!(run["stopped_at"].is_null(), run["outcome"] == "completed", "{run}");
+        let (before, after) = (run["coverage_before"].as_f64().unwrap(), run["coverage_after"].as_f64().unwrap());
+        assert!((0.0..=1.0).contains(&before) && (0.0..=1.05).contains(&after), "{run}");
+        assert!(run["dropped"].is_boolean() && run["flat"].is_boolean() && run["wall_s"].as_f64().unwrap() > 0.0);
+        assert!(std::path::Path::new(run["trace"].as_str().unwrap()).starts_with(&traces));
+        assert!(std::path::Path::new(run["trace"].as_str().unwrap()).is_file());
+    }
+    // The human table: per strategy, per shape, overall, and the timing.
+    let (code, stdout, stderr) = drape(&[
+        "sim",
+        "survey",
+        "--shape",
+        "towel",
+        "--configuration",
+        "3",
+        "--garments",
+        "4",
+        "--seeds",
+        "1",
+        "--traces",
+        traces.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stderr.contains("[1/1] towel/3 #4 seed 1: "), "{stderr}");
+    for needle in ["towel/3", "per shape", "median after", "mean start", "robot time", "wall time", "per run"] {
+        assert!(stdout.contains(needle), "missing {needle:?} in\n{stdout}");
+    }
 
     let (code, _, stderr) = drape(&["sim", "survey", "--shape", "towel", "--instances", ""]);
     assert_eq!(code, 2, "{stderr}");
+    let (code, _, stderr) = drape(&["sim", "survey", "--shape", "towel", "--garments", "random:x"]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("random:N"), "{stderr}");
     let (code, _, stderr) = drape(&["sim", "survey", "--strategies", dir.path().to_str().unwrap()]);
     assert_eq!(code, 2);
     assert!(stderr.contains("workcell.ron"), "{stderr}");

@@ -149,6 +149,19 @@ pub struct Workcell {
     pub table: Table,
     /// The depth cameras.
     pub cameras: Vec<Camera>,
+    /// Height of the lab floor in `base`, metres (Baxter's `base` stands about 0.93 m above the floor
+    /// on its pedestal). The simulator's cloth collides with it; a garment that falls off the
+    /// table lands there. Defaults to [`DEFAULT_FLOOR_Z`] when a workcell file does not say.
+    #[serde(default = "default_floor_z")]
+    pub floor_z: f64,
+}
+
+/// Baxter's `base` frame on the standard pedestal is about 0.93 m above the floor (the height at
+/// which Rethink's simulator spawns it, and the pedestal's height with its base plate).
+pub const DEFAULT_FLOOR_Z: f64 = -0.93;
+
+fn default_floor_z() -> f64 {
+    DEFAULT_FLOOR_Z
 }
 
 /// A workcell file that cannot be used.
@@ -213,6 +226,13 @@ impl Workcell {
         if !finite(&t.top_center) || !finite(&t.size) || t.size.iter().any(|s| *s <= 0.0) || t.thickness <= 0.0 {
             return Err("table size and thickness must be positive and finite".into());
         }
+        if !(self.floor_z.is_finite() && self.floor_z < t.top_z() - t.thickness) {
+            return Err(format!(
+                "floor_z {} m must be finite and below the table's underside ({} m)",
+                self.floor_z,
+                t.top_z() - t.thickness
+            ));
+        }
         if !(0.0..=0.3).contains(&self.robot.tool_offset) {
             return Err(format!("tool_offset {} m is outside 0..0.3 m", self.robot.tool_offset));
         }
@@ -248,6 +268,8 @@ mod tests {
         // The lifted garment hangs at about (0.55, 0.01, 0.40) in front of the robot, over the table.
         assert!(cell.table.contains_xy(0.55, 0.01));
         assert_eq!(cell.robot.tool_offset, 0.1577);
+        // A workcell file without `floor_z` gets the pedestal's floor.
+        assert_eq!(cell.floor_z, DEFAULT_FLOOR_Z);
     }
 
     #[test]
@@ -269,5 +291,9 @@ mod tests {
         let bad = DEFAULT_WORKCELL_RON.replace("thickness: 0.04", "thickness: -1.0");
         assert!(matches!(Workcell::from_ron(&bad, Path::new("w.ron")), Err(WorkcellError::Invalid { .. })));
         assert!(matches!(Workcell::from_ron("(name: 1)", Path::new("w.ron")), Err(WorkcellError::Parse { .. })));
+        let above = DEFAULT_WORKCELL_RON.replace("cameras: [", "floor_z: 0.5, cameras: [");
+        assert!(matches!(Workcell::from_ron(&above, Path::new("w.ron")), Err(WorkcellError::Invalid { .. })));
+        let lower = DEFAULT_WORKCELL_RON.replace("cameras: [", "floor_z: -1.0, cameras: [");
+        assert_eq!(Workcell::from_ron(&lower, Path::new("w.ron")).unwrap().floor_z, -1.0);
     }
 }

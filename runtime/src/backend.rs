@@ -156,4 +156,9 @@ pub trait RobotBackend {
     fn verifies_grasps(&self) -> bool {
         true
     }
+
+    /// Called by the executor once plan step `step` (its source text `label`) has completed: a
+    /// backend may record what the step did (the simulator takes a top-view picture). Nothing by
+    /// default.
+    fn step_finished(&mut self, _step: usize, _label: &str) {}
 }

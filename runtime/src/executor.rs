@@ -271,6 +271,7 @@ impl<'a> Executor<'a> {
                 }
             }
             self.report.steps_completed += 1;
+            backend.step_finished(s, &step.label);
         }
         *at_step = None;
         Ok(())

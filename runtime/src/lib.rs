@@ -14,6 +14,7 @@ pub mod perception;
 pub mod ros;
 pub mod run;
 pub mod sim;
+pub mod survey;
 pub mod trace;
 
 pub use backend::{BackendError, DepthFrame, GripperState, RobotBackend, RobotState, Tolerances};

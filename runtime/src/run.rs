@@ -30,6 +30,10 @@ pub struct RunOptions {
     pub start_settle: f64,
     /// Seconds the garment settles after the plan, before coverage is measured.
     pub end_settle: f64,
+    /// Take top-view pictures of the run ([`RunResult::frames`]): the crumpled garment, the
+    /// plan's start, every step, the end.
+    #[serde(default)]
+    pub frames: bool,
 }
 
 impl Default for RunOptions {
@@ -40,6 +44,7 @@ impl Default for RunOptions {
             scene: SceneOptions::default(),
             start_settle: 1.0,
             end_settle: 2.0,
+            frames: false,
         }
     }
 }
@@ -55,14 +60,23 @@ pub struct RunReport {
     pub shape: Option<String>,
     /// The configuration acted on.
     pub configuration: Option<u8>,
+    /// The simulated garment (`#1`..`#4` from the catalogue, `random:SEED`; simulator only).
+    #[serde(default)]
+    pub garment: Option<String>,
     /// The plan run, e.g. `towel/3`.
     pub plan: Option<String>,
     /// `completed`, `refused` (nothing moved) or `aborted` (stopped, robot holding).
     pub outcome: String,
     /// Coverage of the crumpled garment before the run (simulator only), 0..=1.
     pub coverage_before: Option<f64>,
-    /// Coverage after the run (simulator only), 0..=1.
+    /// Coverage after the run (simulator only), 0..=1; of a dropped garment, what is left on the
+    /// table.
     pub coverage_after: Option<f64>,
+    /// The garment was dropped after the plan started: no gripper held it while a substantial part
+    /// of it (>= 20%) was off the table, over an edge or on the floor (simulator only). A dropped
+    /// run is a failure whatever its coverage.
+    #[serde(default)]
+    pub dropped: bool,
     /// Robot time of the execution, seconds (simulated seconds on `sim`).
     pub duration_s: f64,
     /// The run trace.
@@ -84,6 +98,12 @@ pub struct RunResult {
     pub corrections: Vec<[f64; 3]>,
     /// Wall-clock seconds of the whole run (simulation included).
     pub wall_s: f64,
+    /// When the garment was first found dropped and how much of it was off the table then.
+    pub dropped: Option<drape_sim::physics::Placement>,
+    /// The check with the most of the garment off the table (held or not), simulator only.
+    pub worst_placement: Option<drape_sim::physics::Placement>,
+    /// Top-view pictures, when [`RunOptions::frames`] asked for them.
+    pub frames: Vec<drape_sim::frames::Frame>,
 }
 
 /// Errors that stop a run before anything moved or a trace can be written.
@@ -188,15 +208,31 @@ pub fn run_sim(
         prepare(scene, workcell, &opts.scene)?
     };
     let before = prepared.coverage_before.ratio;
+    let mut frames = Vec::new();
+    if opts.frames {
+        if let Some(table) = prepared.world.table() {
+            frames.push(drape_sim::frames::snapshot_of(
+                &prepared.crumpled,
+                prepared.world.triangles(),
+                table,
+                before,
+                0.0,
+                "crumpled",
+            ));
+        }
+        frames.extend(drape_sim::frames::snapshot(&prepared.world, "lifted"));
+    }
     let mut report = RunReport {
         backend: "sim".into(),
         perception: source.name().into(),
         shape: None,
         configuration: None,
+        garment: Some(scene.garment.to_string()),
         plan: None,
         outcome: "refused".into(),
         coverage_before: Some(before),
         coverage_after: None,
+        dropped: false,
         duration_s: 0.0,
         trace: trace.path().to_path_buf(),
     };
@@ -207,6 +243,9 @@ pub fn run_sim(
         steps: (0, 0),
         corrections: Vec::new(),
         wall_s: 0.0,
+        dropped: None,
+        worst_placement: None,
+        frames: Vec::new(),
     };
     let evidence = perceiver.shape(scene).and_then(|shape| {
         perceiver.configuration(scene, &prepared.world, workcell, &shape, &opts.gates).map(|c| (shape, c))
@@ -218,6 +257,7 @@ pub fn run_sim(
             trace.write(outcome("refused", Some(reason.clone()), None, None, Some(before), None))?;
             result.reason = Some(reason);
             result.wall_s = started.elapsed().as_secs_f64();
+            result.frames = frames;
             return Ok(result);
         }
     };
@@ -233,6 +273,7 @@ pub fn run_sim(
             result.report = report;
             result.reason = Some(refusal.to_string());
             result.wall_s = started.elapsed().as_secs_f64();
+            result.frames = frames;
             return Ok(result);
         }
     };
@@ -256,12 +297,35 @@ pub fn run_sim(
             result.report = report;
             result.reason = Some(reason);
             result.wall_s = started.elapsed().as_secs_f64();
+            result.frames = frames;
             return Ok(result);
         }
     };
+    if opts.frames {
+        backend.record_frames();
+    }
     let execution = Executor::new(plan, robot, workcell, opts.executor).run(&mut backend, &mut trace);
+    if let Outcome::Aborted { step, .. } = &execution.outcome {
+        backend.frame(&match step {
+            Some(s) => format!("stopped in step {s}"),
+            None => "stopped".into(),
+        });
+    }
     let settled = backend.settle(opts.end_settle);
+    backend.frame("settled");
+    frames.extend(backend.take_frames());
     let after = backend.coverage().map(|c| c.ratio);
+    if let Some(p) = backend.dropped() {
+        trace.write(Record::Note {
+            step: None,
+            message: format!(
+                "the garment was dropped: at t = {:.2} s no gripper held it and {:.0}% of it was off the table ({:.0}% on the floor)",
+                p.time,
+                100.0 * p.below_table,
+                100.0 * p.on_floor
+            ),
+        })?;
+    }
     let (name, reason, step) = match (&execution.outcome, settled) {
         (Outcome::Completed, Ok(())) => ("completed", None, None),
         (Outcome::Completed, Err(e)) => ("aborted", Some(format!("the garment could not settle: {e}")), None),
@@ -270,7 +334,11 @@ pub fn run_sim(
     trace.write(outcome(name, reason.clone(), step, Some(binding.strategy), Some(before), after))?;
     report.outcome = name.into();
     report.coverage_after = after;
+    report.dropped = backend.dropped().is_some();
     report.duration_s = execution.robot_time;
+    result.dropped = backend.dropped();
+    result.worst_placement = backend.worst_placement();
+    result.frames = frames;
     result.report = report;
     result.reason = reason;
     result.steps = (execution.steps_completed, plan.steps.len());

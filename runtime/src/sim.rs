@@ -15,8 +15,10 @@ use drape_robot::nalgebra::{Isometry3, Translation3};
 use drape_robot::{CameraRole, Robot, Workcell};
 use drape_sim::camera::{Noise, RenderScene, render};
 use drape_sim::coverage::Coverage;
+use drape_sim::frames::Frame;
+use drape_sim::physics::Placement;
 use drape_sim::scene::{SceneOptions, drop_crumpled, grasp_and_hang, job_rng};
-use drape_sim::{GarmentSpec, Segments, SimError, World};
+use drape_sim::{GarmentRef, GarmentSpec, Segments, SimError, World};
 use serde::{Deserialize, Serialize};
 
 use crate::backend::{BackendError, DepthFrame, GripperState, RobotBackend, RobotState, Tolerances};
@@ -26,8 +28,8 @@ use crate::backend::{BackendError, DepthFrame, GripperState, RobotBackend, Robot
 pub struct SimScene {
     /// Shape.
     pub shape: Shape,
-    /// Catalogue instance (1..=4).
-    pub instance: u8,
+    /// The garment: a catalogue instance (`#1`..`#4`) or one drawn at random (`random:SEED`).
+    pub garment: GarmentRef,
     /// Known configuration (the grasped segment).
     pub configuration: Configuration,
     /// Seed of the drop, the grasp jitter and the camera noise.
@@ -36,13 +38,24 @@ pub struct SimScene {
     pub lift_arm: Arm,
 }
 
+impl SimScene {
+    /// The garment's specification (its size and fabric).
+    pub fn spec(&self) -> Result<GarmentSpec, SimError> {
+        self.garment.spec(self.shape)
+    }
+}
+
 impl std::fmt::Display for SimScene {
+    /// `simulated towel #1 in configuration 3, seed 1, lifted by the right arm`; a random garment
+    /// also says what was drawn (`simulated towel random:1000 (random towel 43 x 61 cm, ...) in ...`).
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "simulated {} #{} in configuration {}, seed {}, lifted by the {} arm",
-            self.shape, self.instance, self.configuration, self.seed, self.lift_arm
-        )
+        write!(f, "simulated {} {}", self.shape, self.garment)?;
+        if self.garment.is_random()
+            && let Ok(spec) = self.spec()
+        {
+            write!(f, " ({})", spec.name)?;
+        }
+        write!(f, " in configuration {}, seed {}, lifted by the {} arm", self.configuration, self.seed, self.lift_arm)
     }
 }
 
@@ -56,19 +69,22 @@ pub struct Prepared {
     pub caught: usize,
     /// Whether it settled.
     pub settled: bool,
+    /// Where the crumpled garment lay before it was picked up (base frame, one per vertex), for
+    /// pictures.
+    pub crumpled: Vec<[f64; 3]>,
 }
 
 /// The scene up to the grasp: the garment dropped crumpled, its coverage, and the vertex of its
 /// configuration's segment the lift arm will grasp (seeded as `drape_sim::hang`).
 fn drop_scene(scene: &SimScene, workcell: &Workcell, opts: &SceneOptions) -> Result<(World, u32, Coverage), SimError> {
     opts.validate()?;
-    let spec = GarmentSpec::get(scene.shape, scene.instance)?;
+    let spec = scene.spec()?;
     let garment = Arc::new(spec.build()?);
     let segments = Segments::of(&garment);
     let mut rng =
-        job_rng(scene.seed, &[spec.shape.index() as u64, spec.instance as u64, scene.configuration.get() as u64]);
+        job_rng(scene.seed, &[spec.shape.index() as u64, scene.garment.key(), scene.configuration.get() as u64]);
     let vertex = segments.grasp_vertex(&garment, scene.configuration, opts.jitter, &mut rng)?;
-    let world = drop_crumpled(garment, &workcell.table, opts, &mut rng)?;
+    let world = drop_crumpled(garment, workcell, opts, &mut rng)?;
     let coverage_before = world.coverage().ok_or_else(|| SimError::InvalidParameter {
         name: "workcell".into(),
         message: "the workcell has no table".into(),
@@ -81,8 +97,9 @@ fn drop_scene(scene: &SimScene, workcell: &Workcell, opts: &SceneOptions) -> Res
 /// the same seed).
 pub fn prepare(scene: &SimScene, workcell: &Workcell, opts: &SceneOptions) -> Result<Prepared, SimError> {
     let (mut world, vertex, coverage_before) = drop_scene(scene, workcell, opts)?;
+    let crumpled = world.positions_f64();
     let (caught, settled) = grasp_and_hang(&mut world, scene.lift_arm, vertex, opts)?;
-    Ok(Prepared { world, coverage_before, caught, settled })
+    Ok(Prepared { world, coverage_before, caught, settled, crumpled })
 }
 
 /// Frames per second of the shape camera while lifting (the thesis's 10 Hz).
@@ -102,6 +119,7 @@ pub fn prepare_observed(
     use drape_sim::physics::hold_orientation;
     use drape_sim::scene::hold_height;
     let (mut world, vertex, coverage_before) = drop_scene(scene, workcell, opts)?;
+    let crumpled = world.positions_f64();
     let arm = scene.lift_arm;
     let p = world.positions()[vertex as usize];
     let z = hold_height(world.garment(), vertex, &workcell.table, opts);
@@ -135,7 +153,7 @@ pub fn prepare_observed(
     }
     let settled = world.settle(opts.settle_time, opts.settle_speed, 0.25)?;
     world.set_extra_damping(0.0);
-    Ok(Prepared { world, coverage_before, caught, settled })
+    Ok(Prepared { world, coverage_before, caught, settled, crumpled })
 }
 
 /// The simulated Baxter.
@@ -148,7 +166,16 @@ pub struct SimBackend {
     noise: Noise,
     rng: rand_chacha::ChaCha8Rng,
     held: bool,
+    /// The first moment the garment was found dropped (off the table, no gripper holding it).
+    dropped: Option<Placement>,
+    /// The most of the garment found off the table at any check.
+    worst: Option<Placement>,
+    /// Pictures taken so far, when recording.
+    frames: Option<Vec<Frame>>,
 }
+
+/// How often the sim backend checks whether the garment was dropped while it moves, seconds.
+const DROP_CHECK_S: f64 = 0.1;
 
 fn sim_err(e: SimError) -> BackendError {
     BackendError::Disconnected(format!("the simulator failed: {e}"))
@@ -218,7 +245,53 @@ impl SimBackend {
             noise: Noise::XTION,
             rng: drape_sim::seeded_rng(seed ^ 0x5EED_CA3E),
             held: false,
+            dropped: None,
+            worst: None,
+            frames: None,
         })
+    }
+
+    /// Starts taking a picture ([`drape_sim::frames`]) now (labelled `start`), after every plan
+    /// step ([`RobotBackend::step_finished`]) and whenever [`SimBackend::frame`] is called.
+    pub fn record_frames(&mut self) {
+        self.frames = Some(Vec::new());
+        self.frame("start");
+    }
+
+    /// Takes a picture labelled `label` if recording.
+    pub fn frame(&mut self, label: &str) {
+        if let Some(frames) = &mut self.frames
+            && let Some(f) = drape_sim::frames::snapshot(&self.world, label)
+        {
+            frames.push(f);
+        }
+    }
+
+    /// The pictures taken so far (recording goes on).
+    pub fn take_frames(&mut self) -> Vec<Frame> {
+        self.frames.as_mut().map(std::mem::take).unwrap_or_default()
+    }
+
+    /// Whether (and when first) the garment was dropped since the plan started: no gripper held it
+    /// while at least [`drape_sim::physics::DROPPED_FRACTION`] of it was off the table (over an
+    /// edge or on the floor). Checked every 0.1 s of motion, after every command and while settling.
+    pub fn dropped(&self) -> Option<Placement> {
+        self.dropped
+    }
+
+    /// The check with the most of the garment off the table, held or not.
+    pub fn worst_placement(&self) -> Option<Placement> {
+        self.worst
+    }
+
+    fn check_drop(&mut self) {
+        let p = self.world.placement();
+        if self.worst.is_none_or(|w| p.below_table > w.below_table) {
+            self.worst = Some(p);
+        }
+        if self.dropped.is_none() && p.dropped() {
+            self.dropped = Some(p);
+        }
     }
 
     /// The world.
@@ -233,7 +306,14 @@ impl SimBackend {
 
     /// Lets the garment come to rest for `seconds` (after the last release).
     pub fn settle(&mut self, seconds: f64) -> Result<(), BackendError> {
-        self.world.advance(seconds.max(0.0)).map_err(sim_err)
+        let mut left = seconds.max(0.0);
+        while left > 0.0 {
+            let dt = left.min(DROP_CHECK_S);
+            self.world.advance(dt).map_err(sim_err)?;
+            self.check_drop();
+            left -= dt;
+        }
+        Ok(())
     }
 
     /// Renders without noise (for tests and pictures).
@@ -270,6 +350,7 @@ impl RobotBackend for SimBackend {
         }
         let dt = self.world.settings().dt();
         let steps = (duration / dt).ceil() as usize;
+        let check_every = ((DROP_CHECK_S / dt).round() as usize).max(1);
         for k in 1..=steps {
             let t = (k as f64 * dt).min(duration);
             let mut q = self.joints;
@@ -281,6 +362,9 @@ impl RobotBackend for SimBackend {
             self.place(&q)?;
             self.world.step().map_err(sim_err)?;
             self.joints = q;
+            if k % check_every == 0 {
+                self.check_drop();
+            }
         }
         for &arm in &arms {
             if let Some(j) = sample(trajectory, arm, duration) {
@@ -289,6 +373,7 @@ impl RobotBackend for SimBackend {
         }
         let joints = self.joints;
         self.place(&joints)?;
+        self.check_drop();
         self.state()
     }
 
@@ -313,8 +398,13 @@ impl RobotBackend for SimBackend {
             }
         };
         self.world.advance(close_time).map_err(sim_err)?;
+        self.check_drop();
         *self.grippers.get_mut(arm) = state;
         Ok(state)
+    }
+
+    fn step_finished(&mut self, step: usize, label: &str) {
+        self.frame(&format!("{step} {label}"));
     }
 
     fn depth_frame(&mut self, camera: CameraRole) -> Result<DepthFrame, BackendError> {

@@ -61,7 +61,7 @@ fn an_undecided_shape_after_the_lift_moves_nothing() {
     let (lib, _) = Library::from_plans([("p".into(), plan)], &support::fingerprint());
     let scene = SimScene {
         shape: Shape::Towel,
-        instance: 1,
+        garment: drape_sim::GarmentRef::Catalogue(1),
         configuration: Configuration::new(3).unwrap(),
         seed: 3,
         lift_arm: Arm::Right,

@@ -14,7 +14,7 @@ use support::Envelope;
 fn towel(seed: u64) -> SimScene {
     SimScene {
         shape: Shape::Towel,
-        instance: 1,
+        garment: drape_sim::GarmentRef::Catalogue(1),
         configuration: Configuration::new(3).unwrap(),
         seed,
         lift_arm: Arm::Right,
@@ -109,4 +109,51 @@ impl IntoMove for drape_compiler::plan::Action {
             other => panic!("not a move: {other:?}"),
         }
     }
+}
+
+/// A garment pushed off the table is reported as dropped (it lands on the floor, it does not fall
+/// forever), and the run's pictures show every step.
+#[test]
+fn a_garment_pushed_off_the_table_is_reported_as_dropped() {
+    use drape_runtime::Library;
+    use drape_runtime::run::{Oracle, RunOptions, run_sim};
+    let (robot, cell) = support::robot_cell();
+    let plan = support::push_off_plan(&robot, support::start_joints(&robot));
+    let (lib, _) = Library::from_plans([("p".into(), plan)], &support::fingerprint());
+    let dir = tempfile::tempdir().unwrap();
+    let opts = RunOptions { frames: true, ..RunOptions::default() };
+    let trace = TraceWriter::create(&dir.path().join("t.jsonl")).unwrap();
+    let r = run_sim(&towel(1), &lib, &robot, &cell, &mut Oracle, &opts, trace).unwrap();
+    assert_eq!(r.report.outcome, "completed", "{r:?}");
+    assert!(r.report.dropped, "{:?}", r.worst_placement);
+    let d = r.dropped.unwrap();
+    assert!(!d.held && d.below_table >= 0.2, "{d:?}");
+    let worst = r.worst_placement.unwrap();
+    assert!(worst.on_floor > 0.05, "the towel lies on the floor: {worst:?}");
+    assert_eq!(r.report.garment.as_deref(), Some("#1"));
+    let labels: Vec<&str> = r.frames.iter().map(|f| f.label.as_str()).collect();
+    assert_eq!(
+        labels,
+        [
+            "crumpled",
+            "lifted",
+            "start",
+            "0 move right to beside the table",
+            "1 release right",
+            "2 wait 1.5 s",
+            "settled"
+        ]
+    );
+    // The trace says so too.
+    let text = std::fs::read_to_string(dir.path().join("t.jsonl")).unwrap();
+    assert!(text.contains("the garment was dropped"), "{text}");
+}
+
+/// A garment that stays on the table is not dropped.
+#[test]
+fn a_garment_held_over_the_table_is_not_dropped() {
+    let (mut b, _, _, _) = backend(1);
+    b.settle(0.5).unwrap();
+    assert!(b.dropped().is_none(), "{:?}", b.worst_placement());
+    assert!(b.world().floor().is_some());
 }

@@ -43,7 +43,7 @@ fn speed() {
         let garment = world.garment().clone();
         let opts = SceneOptions::default();
         let t = Instant::now();
-        let w = scene::drop_crumpled(garment.clone(), &cell.table, &opts, &mut job_rng(1, &[])).unwrap();
+        let w = scene::drop_crumpled(garment.clone(), &cell, &opts, &mut job_rng(1, &[])).unwrap();
         let table = w.time() / t.elapsed().as_secs_f64();
         println!("{:<8} {:>8} {:>18.3} {:>18.3}", shape.name(), garment.vertex_count(), hanging, table);
     }

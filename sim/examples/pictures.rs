@@ -98,7 +98,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         SceneOptions::default().jitter,
         &mut rng,
     )?;
-    let crumpled = scene::drop_crumpled(towel, &cell.table, &SceneOptions::default(), &mut rng)?;
+    let crumpled = scene::drop_crumpled(towel, &cell, &SceneOptions::default(), &mut rng)?;
     let view = TopView::render(&crumpled.positions_f64(), crumpled.triangles(), &cell.table, 0.0025);
     std::fs::write(out.join("crumpled-towel.png"), view.to_png()?)?;
     let (world, report) = flatten::flatten_towel(1, 1, &cell, &SceneOptions::default())?;

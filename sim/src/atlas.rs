@@ -232,7 +232,7 @@ pub fn atlas_of(shape: Shape, hold: Hold, workcell: &Workcell, opts: &AtlasOptio
                         let key = [shape.index() as u64, specs[k].instance as u64, 100 + corner as u64];
                         let mut rng = job_rng(seed, &key);
                         let vertex = corner.vertex(&garment);
-                        let mut world = drop_crumpled(garment, &workcell.table, &opts.scene, &mut rng)?;
+                        let mut world = drop_crumpled(garment, workcell, &opts.scene, &mut rng)?;
                         let (_, settled) = grasp_and_hang(&mut world, Arm::Right, vertex, &opts.scene)?;
                         (world, settled)
                     }

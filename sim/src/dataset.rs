@@ -386,7 +386,7 @@ fn garnet_job(
     let segments = Segments::of(&garment);
     let configuration = Configuration::new(rng.random_range(1..=10)).expect("1..=10");
     let vertex = segments.grasp_vertex(&garment, configuration, opts.scene.jitter, &mut rng)?;
-    let mut world = drop_crumpled(garment, &workcell.table, &opts.scene, &mut rng)?;
+    let mut world = drop_crumpled(garment, workcell, &opts.scene, &mut rng)?;
     world.set_settings(opts.scene.settings)?;
     let p = world.positions()[vertex as usize];
     let start = Vector3::new(p.x, p.y, p.z);

@@ -70,7 +70,7 @@ pub fn flatten_towel(
     let mut rng = job_rng(seed, &[Shape::Towel.index() as u64, instance as u64, 0xF1A7]);
     let first = Configuration::new(1).expect("1 is a configuration");
     let vertex = segments.grasp_vertex(&garment, first, opts.jitter, &mut rng)?;
-    let mut world = drop_crumpled(garment, &workcell.table, opts, &mut rng)?;
+    let mut world = drop_crumpled(garment, workcell, opts, &mut rng)?;
     let coverage_before = world.coverage().ok_or_else(|| SimError::param("workcell", "no table"))?;
     grasp_and_hang(&mut world, Arm::Right, vertex, opts)?;
 

@@ -119,7 +119,8 @@ pub enum Dimensions {
 pub struct GarmentSpec {
     /// The shape class.
     pub shape: Shape,
-    /// Instance 1..=4 (the cross-validation fold key of the datasets).
+    /// Instance 1..=4 (the cross-validation fold key of the datasets); 0 for a garment drawn at
+    /// random ([`GarmentSpec::random`]).
     pub instance: u8,
     /// A human description.
     pub name: String,
@@ -129,6 +130,10 @@ pub struct GarmentSpec {
     pub fabric: Fabric,
     /// Mesh cell size, metres: smaller is finer and slower.
     pub spacing: f64,
+    /// The seed a garment drawn at random was drawn from ([`GarmentSpec::random`]); `None` for
+    /// the catalogue's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub random_seed: Option<u64>,
 }
 
 /// Masses above which a garment is medium and heavy, kg (the thesis's three visually perceived
@@ -151,6 +156,7 @@ impl GarmentSpec {
             dimensions,
             fabric,
             spacing,
+            random_seed: None,
         };
         let top = |bw: f64, bl: f64, sl: f64, sw: f64, nw: f64, nf: f64| Dimensions::Top {
             body_width: bw,
@@ -313,9 +319,18 @@ impl GarmentSpec {
             .ok_or(SimError::UnknownInstance { shape, instance })
     }
 
-    /// `shape/instance`, for messages and file names.
+    /// `shape/instance` (`shape/random:SEED` for a garment drawn at random), for messages and file
+    /// names.
     pub fn id(&self) -> String {
-        format!("{}/{}", self.shape, self.instance)
+        format!("{}/{}", self.shape, self.garment_ref())
+    }
+
+    /// Which garment this is: a catalogue instance or a random draw.
+    pub fn garment_ref(&self) -> GarmentRef {
+        match self.random_seed {
+            Some(seed) => GarmentRef::Random(seed),
+            None => GarmentRef::Catalogue(self.instance),
+        }
     }
 
     fn invalid(&self, message: impl Into<String>) -> SimError {
@@ -423,6 +438,220 @@ impl GarmentSpec {
             }
         };
         GarmentMesh::new(self.clone(), mesh, layers)
+    }
+}
+
+/// Which garment of a shape a scene uses: one of the catalogue's four instances, or one drawn at
+/// random from a seed ([`GarmentSpec::random`]). Written `#2` (or `2`) and `random:SEED`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(into = "String", try_from = "String")]
+pub enum GarmentRef {
+    /// Catalogue instance 1..=4.
+    Catalogue(u8),
+    /// A garment drawn from this seed.
+    Random(u64),
+}
+
+impl GarmentRef {
+    /// The garment of `shape` this names.
+    pub fn spec(self, shape: Shape) -> Result<GarmentSpec, SimError> {
+        match self {
+            GarmentRef::Catalogue(instance) => GarmentSpec::get(shape, instance),
+            GarmentRef::Random(seed) => Ok(GarmentSpec::random(shape, seed)),
+        }
+    }
+
+    /// The key of this garment in seeded job streams (`crate::scene::job_rng`): the instance
+    /// number for the catalogue (as before random garments existed), a disjoint range for random
+    /// draws.
+    pub fn key(self) -> u64 {
+        match self {
+            GarmentRef::Catalogue(instance) => instance as u64,
+            GarmentRef::Random(seed) => seed ^ 0x5241_4E44_0000_0000,
+        }
+    }
+
+    /// Whether this is a random draw.
+    pub fn is_random(self) -> bool {
+        matches!(self, GarmentRef::Random(_))
+    }
+}
+
+impl std::fmt::Display for GarmentRef {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            GarmentRef::Catalogue(instance) => write!(f, "#{instance}"),
+            GarmentRef::Random(seed) => write!(f, "random:{seed}"),
+        }
+    }
+}
+
+impl std::str::FromStr for GarmentRef {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<GarmentRef, String> {
+        let s = s.trim();
+        if let Some(seed) = s.strip_prefix("random:") {
+            return seed
+                .parse()
+                .map(GarmentRef::Random)
+                .map_err(|_| format!("`{s}`: the seed of a random garment is a whole number, e.g. random:1000"));
+        }
+        match s.strip_prefix('#').unwrap_or(s).parse::<u8>() {
+            Ok(n) if (1..=4).contains(&n) => Ok(GarmentRef::Catalogue(n)),
+            _ => Err(format!("`{s}` is not a garment: give a catalogue instance 1 to 4 (or #1 to #4), or random:SEED")),
+        }
+    }
+}
+
+impl From<GarmentRef> for String {
+    fn from(g: GarmentRef) -> String {
+        g.to_string()
+    }
+}
+
+impl TryFrom<String> for GarmentRef {
+    type Error = String;
+
+    fn try_from(s: String) -> Result<GarmentRef, String> {
+        s.parse()
+    }
+}
+
+/// The sizes garments drawn at random span, as the catalogue's size steps: a size parameter `s`
+/// runs from `-0.5` (half a size below the catalogue's smallest, S or W28) to `3.5` (half a size
+/// above its largest, XL or W34); 0, 1, 2, 3 are the catalogue's instances 1 to 4.
+pub const RANDOM_SIZE_RANGE: [f64; 2] = [-0.5, 3.5];
+
+/// Each dimension of a random garment varies by up to this fraction around its size's value (brands
+/// cut one size differently).
+pub const RANDOM_CUT_SPREAD: f64 = 0.03;
+
+/// Random towels: width and length-to-width ratio ranges (guest towels 30 x 50 cm to hand towels
+/// 50 x 80-90 cm; bath towels do not fit Baxter's lift).
+pub const RANDOM_TOWEL_WIDTH: [f64; 2] = [0.28, 0.54];
+/// See [`RANDOM_TOWEL_WIDTH`].
+pub const RANDOM_TOWEL_ASPECT: [f64; 2] = [1.35, 1.8];
+/// See [`RANDOM_TOWEL_WIDTH`].
+pub const RANDOM_TOWEL_LENGTH: [f64; 2] = [0.45, 0.86];
+
+/// Piecewise-linear interpolation of the four catalogue values at size `s` (0..=3 the instances),
+/// extrapolated along the end segments beyond them.
+fn size_lerp(v: [f64; 4], s: f64) -> f64 {
+    let k = (s.floor() as i64).clamp(0, 2) as usize;
+    v[k] + (v[k + 1] - v[k]) * (s - k as f64)
+}
+
+impl GarmentSpec {
+    /// A garment of `shape` drawn from `seed`: realistic adult dimensions and fabric, deterministic
+    /// per `(shape, seed)`, sizes spanning the catalogue's and half a size beyond each end
+    /// ([`RANDOM_SIZE_RANGE`], each dimension varied by [`RANDOM_CUT_SPREAD`]; jeans draw leg length
+    /// apart from the waist, as W/L sizes do; towels draw width and proportions,
+    /// [`RANDOM_TOWEL_WIDTH`]), and the fabric of a random catalogue garment of the shape with its
+    /// surface density varied by ±10% and its bending rigidity by a factor of 0.75 to 1.33. Its
+    /// `instance` is 0 and `random_seed` is `Some(seed)`.
+    pub fn random(shape: Shape, seed: u64) -> GarmentSpec {
+        use rand::Rng;
+        let mut rng = crate::scene::job_rng(seed, &[shape.index() as u64, 0x0067_6172_6D65_6E74]);
+        let catalogue = GarmentSpec::catalogue(shape);
+        let cut = |rng: &mut rand_chacha::ChaCha8Rng, v: f64| {
+            v * (1.0 + rng.random_range(-RANDOM_CUT_SPREAD..=RANDOM_CUT_SPREAD))
+        };
+        let size: f64 = rng.random_range(RANDOM_SIZE_RANGE[0]..=RANDOM_SIZE_RANGE[1]);
+        let pick = |f: &dyn Fn(&GarmentSpec) -> f64| -> [f64; 4] { std::array::from_fn(|k| f(&catalogue[k])) };
+        let size_name = ["S", "M", "L", "XL"][size.round().clamp(0.0, 3.0) as usize];
+        let (dimensions, what) = match shape {
+            Shape::Towel => {
+                let width = rng.random_range(RANDOM_TOWEL_WIDTH[0]..=RANDOM_TOWEL_WIDTH[1]);
+                let aspect = rng.random_range(RANDOM_TOWEL_ASPECT[0]..=RANDOM_TOWEL_ASPECT[1]);
+                let length = (width * aspect).clamp(RANDOM_TOWEL_LENGTH[0], RANDOM_TOWEL_LENGTH[1]);
+                (Dimensions::Towel { width, length }, format!("towel {:.0} x {:.0} cm", width * 100.0, length * 100.0))
+            }
+            Shape::Jeans => {
+                let leg_size: f64 = rng.random_range(RANDOM_SIZE_RANGE[0]..=RANDOM_SIZE_RANGE[1]);
+                let dim = |g: &GarmentSpec| match g.dimensions {
+                    Dimensions::Jeans { waist_width, length, rise, leg_width } => {
+                        [waist_width, length, rise, leg_width]
+                    }
+                    _ => [0.0; 4],
+                };
+                let d = |i: usize, s: f64| size_lerp(pick(&|g| dim(g)[i]), s);
+                let waist_width = cut(&mut rng, d(0, size));
+                let length = cut(&mut rng, d(1, leg_size));
+                let rise = cut(&mut rng, d(2, size));
+                let leg_width = cut(&mut rng, d(3, size));
+                let w = (2.0 * waist_width / 0.0254).round();
+                (
+                    Dimensions::Jeans { waist_width, length, rise, leg_width },
+                    format!("jeans about W{w:.0}, outseam {:.0} cm", length * 100.0),
+                )
+            }
+            _ => {
+                let dim = |g: &GarmentSpec| match g.dimensions {
+                    Dimensions::Top {
+                        body_width,
+                        body_length,
+                        sleeve_length,
+                        sleeve_width,
+                        neck_width,
+                        neck_depth_front,
+                        neck_depth_back,
+                    } => [
+                        body_width,
+                        body_length,
+                        sleeve_length,
+                        sleeve_width,
+                        neck_width,
+                        neck_depth_front,
+                        neck_depth_back,
+                    ],
+                    _ => [0.0; 7],
+                };
+                let mut v = [0.0; 7];
+                for (i, x) in v.iter_mut().enumerate() {
+                    *x = cut(&mut rng, size_lerp(pick(&|g| dim(g)[i]), size));
+                }
+                let [
+                    body_width,
+                    body_length,
+                    sleeve_length,
+                    sleeve_width,
+                    neck_width,
+                    neck_depth_front,
+                    neck_depth_back,
+                ] = v;
+                (
+                    Dimensions::Top {
+                        body_width,
+                        body_length,
+                        sleeve_length,
+                        sleeve_width,
+                        neck_width,
+                        neck_depth_front,
+                        neck_depth_back,
+                    },
+                    format!(
+                        "{shape} about size {size_name}, body {:.0} x {:.0} cm",
+                        body_width * 100.0,
+                        body_length * 100.0
+                    ),
+                )
+            }
+        };
+        let base = &catalogue[rng.random_range(0..catalogue.len())];
+        let mut fabric = base.fabric;
+        fabric.surface_density *= rng.random_range(0.9..=1.1);
+        fabric.bending_rigidity *= rng.random_range(0.75f64.ln()..=(4.0f64 / 3.0).ln()).exp();
+        let material = base.name.split(',').next().unwrap_or(&base.name).to_string();
+        GarmentSpec {
+            shape,
+            instance: 0,
+            name: format!("random {what}, fabric like the {material} (seed {seed})"),
+            dimensions,
+            fabric,
+            spacing: base.spacing,
+            random_seed: Some(seed),
+        }
     }
 }
 
@@ -712,6 +941,85 @@ mod tests {
                 assert_eq!(g.layers().contains(&Layer::Back), two_layers);
             }
         }
+    }
+
+    #[test]
+    fn random_garments_are_deterministic_realistic_and_differ_by_seed() {
+        for shape in Shape::ALL {
+            let cat = GarmentSpec::catalogue(shape);
+            let dims = |g: &GarmentSpec| -> Vec<f64> {
+                match g.dimensions {
+                    Dimensions::Towel { width, length } => vec![width, length],
+                    Dimensions::Top { body_width, body_length, sleeve_length, sleeve_width, .. } => {
+                        vec![body_width, body_length, sleeve_length, sleeve_width]
+                    }
+                    Dimensions::Jeans { waist_width, length, rise, leg_width } => {
+                        vec![waist_width, length, rise, leg_width]
+                    }
+                }
+            };
+            // Each dimension within the catalogue's span extended by half a size step at each end
+            // and the cut spread (towels: the documented ranges).
+            let n = dims(&cat[0]).len();
+            let lo: Vec<f64> = (0..n).map(|i| cat.iter().map(|g| dims(g)[i]).fold(f64::MAX, f64::min)).collect();
+            let hi: Vec<f64> = (0..n).map(|i| cat.iter().map(|g| dims(g)[i]).fold(f64::MIN, f64::max)).collect();
+            let bounds: Vec<[f64; 2]> = match shape {
+                Shape::Towel => vec![RANDOM_TOWEL_WIDTH, RANDOM_TOWEL_LENGTH],
+                _ => (0..n)
+                    .map(|i| {
+                        let v: [f64; 4] = std::array::from_fn(|k| dims(&cat[k])[i]);
+                        let ends = [size_lerp(v, RANDOM_SIZE_RANGE[0]), size_lerp(v, RANDOM_SIZE_RANGE[1])];
+                        let (a, b) = (ends[0].min(ends[1]).min(lo[i]), ends[0].max(ends[1]).max(hi[i]));
+                        [a * (1.0 - RANDOM_CUT_SPREAD) - 1e-12, b * (1.0 + RANDOM_CUT_SPREAD) + 1e-12]
+                    })
+                    .collect(),
+            };
+            let (mut below, mut above) = (false, false);
+            let mut seen = Vec::new();
+            for seed in 0..40u64 {
+                let g = GarmentSpec::random(shape, seed);
+                assert_eq!(g, GarmentSpec::random(shape, seed), "deterministic");
+                assert_eq!(g.garment_ref(), GarmentRef::Random(seed));
+                assert_eq!(g.instance, 0);
+                for (i, d) in dims(&g).into_iter().enumerate() {
+                    assert!(d >= bounds[i][0] && d <= bounds[i][1], "{}: dimension {i} = {d}, {:?}", g.id(), bounds[i]);
+                    below |= d < lo[i];
+                    above |= d > hi[i];
+                }
+                let density = cat.iter().map(|c| c.fabric.surface_density);
+                let (dmin, dmax) = density.fold((f64::MAX, f64::MIN), |(a, b), d| (a.min(d), b.max(d)));
+                assert!(
+                    g.fabric.surface_density >= 0.9 * dmin - 1e-12 && g.fabric.surface_density <= 1.1 * dmax + 1e-12
+                );
+                seen.push(dims(&g));
+            }
+            assert!(below && above, "{shape}: random sizes extend the catalogue on both sides");
+            seen.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            seen.dedup();
+            assert_eq!(seen.len(), 40, "{shape}: different seeds, different garments");
+            for seed in [0u64, 7, 1000, u64::MAX] {
+                let g = GarmentSpec::random(shape, seed).build().unwrap_or_else(|e| panic!("{shape} {seed}: {e}"));
+                assert!(g.mass() > 0.03 && g.mass() < 1.0, "{}: {} kg", g.spec().id(), g.mass());
+            }
+        }
+        assert_ne!(GarmentSpec::random(Shape::Towel, 5).dimensions, GarmentSpec::random(Shape::Towel, 6).dimensions);
+    }
+
+    #[test]
+    fn garment_refs_parse_and_print() {
+        assert_eq!("2".parse::<GarmentRef>().unwrap(), GarmentRef::Catalogue(2));
+        assert_eq!("#3".parse::<GarmentRef>().unwrap(), GarmentRef::Catalogue(3));
+        assert_eq!("random:1000".parse::<GarmentRef>().unwrap(), GarmentRef::Random(1000));
+        assert!("5".parse::<GarmentRef>().is_err());
+        assert!("random:x".parse::<GarmentRef>().unwrap_err().contains("whole number"));
+        for g in [GarmentRef::Catalogue(1), GarmentRef::Random(42)] {
+            assert_eq!(g.to_string().parse::<GarmentRef>().unwrap(), g);
+            let json = serde_json::to_string(&g).unwrap();
+            assert_eq!(serde_json::from_str::<GarmentRef>(&json).unwrap(), g);
+        }
+        assert_eq!(GarmentRef::Random(42).to_string(), "random:42");
+        assert_ne!(GarmentRef::Random(1).key(), GarmentRef::Catalogue(1).key());
+        assert_eq!(GarmentRef::Random(9).spec(Shape::Shirt).unwrap().id(), "shirt/random:9");
     }
 
     #[test]

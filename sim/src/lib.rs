@@ -9,6 +9,7 @@ pub mod dataset;
 pub mod design;
 mod error;
 pub mod flatten;
+pub mod frames;
 pub mod garment;
 pub mod physics;
 pub mod scene;
@@ -16,9 +17,9 @@ pub mod segments;
 
 pub use atlas::{Atlas, AtlasOptions, Corner, Hold, SegmentCount, atlas_of, hanging_atlas};
 pub use error::SimError;
-pub use garment::{Dimensions, Fabric, GarmentMesh, GarmentSpec, Layer};
+pub use garment::{Dimensions, Fabric, GarmentMesh, GarmentRef, GarmentSpec, Layer};
 pub use physics::{SimSettings, World};
-pub use scene::{Hang, SceneOptions, hang};
+pub use scene::{Crumple, Hang, SceneOptions, hang};
 pub use segments::{Segment, Segments};
 
 /// A seeded random generator of the kind the simulator uses (ChaCha8), for callers that need one

@@ -123,6 +123,7 @@ pub struct World {
     solver: Solver,
     settings: SimSettings,
     table: Option<Table>,
+    floor: Option<f64>,
     grippers: [Gripper; 2],
     pinned: Vec<bool>,
     time: f64,
@@ -157,6 +158,7 @@ impl World {
             solver: Solver::new(),
             settings: SimSettings { self_collision: false, ..settings },
             table,
+            floor: None,
             grippers: [open.clone(), open],
             pinned: vec![false; n],
             time: 0.0,
@@ -196,6 +198,45 @@ impl World {
     /// The table, if any.
     pub fn table(&self) -> Option<&Table> {
         self.table.as_ref()
+    }
+
+    /// Puts a floor (a horizontal plane at height `z` in `base`, with friction) under the table, or
+    /// takes it away (`None`, the default: cloth that leaves the table falls forever).
+    pub fn set_floor(&mut self, z: Option<f64>) -> Result<(), SimError> {
+        if let Some(z) = z {
+            if !z.is_finite() {
+                return Err(SimError::param("floor", format!("{z} m is not a height")));
+            }
+            if let Some(t) = self.table.as_ref().filter(|t| z >= t.top_z() - t.thickness) {
+                return Err(SimError::param("floor", format!("{z} m is not below the table at {} m", t.top_z())));
+            }
+        }
+        self.floor = z;
+        Ok(())
+    }
+
+    /// The floor's height, if there is one.
+    pub fn floor(&self) -> Option<f64> {
+        self.floor
+    }
+
+    /// Where the garment is relative to the table: how much of it hangs below the table top or lies
+    /// on the floor, and whether a gripper holds it (see [`Placement::dropped`]).
+    pub fn placement(&self) -> Placement {
+        let p = self.cloth.positions();
+        let n = p.len().max(1) as f64;
+        let (below, on_floor) = match &self.table {
+            Some(t) => {
+                let under = t.top_z() - BELOW_TABLE;
+                let floor = self.floor.map(|f| f + FLOOR_BAND);
+                let below = p.iter().filter(|q| q.z < under).count() as f64 / n;
+                let on_floor = floor.map_or(0.0, |f| p.iter().filter(|q| q.z < f).count() as f64 / n);
+                (below, on_floor)
+            }
+            None => (0.0, 0.0),
+        };
+        let held = self.grippers.iter().any(|g| !g.held.is_empty());
+        Placement { time: self.time, below_table: below, on_floor, held }
     }
 
     /// Simulated time, seconds.
@@ -364,7 +405,8 @@ impl World {
         let gravity = Vec3::new(0.0, 0.0, -self.settings.gravity);
         let friction =
             self.table.as_ref().map_or(0.0, |t| (t.friction.max(0.0) * self.garment.spec().fabric.friction).sqrt());
-        let mut source = TableContacts { table: self.table.as_ref(), pinned: &self.pinned, friction };
+        let mut source =
+            TableContacts { table: self.table.as_ref(), floor: self.floor, pinned: &self.pinned, friction };
         let time = self.time;
         let report = self
             .solver
@@ -516,10 +558,45 @@ pub fn hold_orientation() -> UnitQuaternion<f64> {
     UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(m))
 }
 
-/// Table top collision: a box under the top surface, with friction. Held vertices are left to
-/// their gripper.
+/// Cloth lower than this under the table top counts as off the table (hanging over an edge or on
+/// the floor), metres.
+pub const BELOW_TABLE: f64 = 0.03;
+
+/// Cloth within this height above the floor lies on it, metres.
+pub const FLOOR_BAND: f64 = 0.02;
+
+/// A garment counts as dropped once at least this fraction of it is off the table
+/// ([`BELOW_TABLE`]) while no gripper holds it.
+pub const DROPPED_FRACTION: f64 = 0.2;
+
+/// Where the garment is relative to the table at one moment ([`World::placement`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Placement {
+    /// Simulated time, seconds.
+    pub time: f64,
+    /// Fraction of the garment's vertices more than [`BELOW_TABLE`] under the table top: hanging
+    /// over an edge or on the floor.
+    pub below_table: f64,
+    /// Fraction of its vertices on the floor.
+    pub on_floor: f64,
+    /// Whether a gripper holds it.
+    pub held: bool,
+}
+
+impl Placement {
+    /// Whether the garment has been dropped: no gripper holds it and at least
+    /// [`DROPPED_FRACTION`] of it is off the table (over an edge or on the floor). A garment a
+    /// gripper holds over the table's edge (a slide) is not dropped.
+    pub fn dropped(&self) -> bool {
+        !self.held && self.below_table >= DROPPED_FRACTION
+    }
+}
+
+/// Table top collision: a box under the top surface, with friction, and the floor plane under it.
+/// Held vertices are left to their gripper.
 struct TableContacts<'a> {
     table: Option<&'a Table>,
+    floor: Option<f64>,
     pinned: &'a [bool],
     friction: f64,
 }
@@ -533,11 +610,24 @@ impl ContactSource for TableContacts<'_> {
         _stage: ContactStage,
         out: &mut Vec<Contact>,
     ) -> Result<(), ClothError> {
+        let reach = radius + CONTACT_MARGIN;
+        if let Some(floor) = self.floor {
+            for (i, p) in positions.iter().enumerate() {
+                if !self.pinned[i] && p.z < floor + reach {
+                    out.push(Contact {
+                        key: ContactKey { particle: i as u32, external: 2, feature: 0 },
+                        normal: Vec3::Z,
+                        point: Vec3::new(p.x, p.y, floor),
+                        surface_velocity: Vec3::ZERO,
+                        friction: self.friction,
+                    });
+                }
+            }
+        }
         let Some(t) = self.table else { return Ok(()) };
         let lo =
             Vec3::new(t.top_center[0] - t.size[0] / 2.0, t.top_center[1] - t.size[1] / 2.0, t.top_z() - t.thickness);
         let hi = Vec3::new(t.top_center[0] + t.size[0] / 2.0, t.top_center[1] + t.size[1] / 2.0, t.top_z());
-        let reach = radius + CONTACT_MARGIN;
         for (i, p) in positions.iter().enumerate() {
             if self.pinned[i]
                 || p.x < lo.x - reach

@@ -52,6 +52,78 @@ pub struct SceneOptions {
     pub jitter: f64,
     /// Extra velocity damping while settling, 1/s (does not change the equilibrium).
     pub settle_damping: f64,
+    /// How the garment is crumpled before it is dropped on the table ([`drop_crumpled`]); `None`:
+    /// the shape's calibrated preset ([`Crumple::for_shape`]).
+    #[serde(default)]
+    pub crumple: Option<Crumple>,
+}
+
+/// How [`drop_crumpled`] crumples a garment: accordion passes over the flat garment, then the
+/// folded sheet is hung up from a random vertex, tilted, dropped from a little above the table and
+/// tossed sideways.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Crumple {
+    /// Accordion passes (length-keeping sine waves), each crossing the one before at about a right
+    /// angle.
+    pub accordions: u32,
+    /// Range of the fraction of its length along its direction an accordion keeps.
+    pub squeeze: [f64; 2],
+    /// Range of the accordions' wavelength, metres.
+    pub wavelength: [f64; 2],
+    /// Largest tilt of the hung-up sheet away from vertical, radians (pi/2 lays it flat).
+    pub tilt: f64,
+    /// Height of the sheet's lowest point above the table when it is let go, metres.
+    pub height: f64,
+    /// Largest horizontal toss, m/s.
+    pub toss: f64,
+}
+
+impl Crumple {
+    /// The preset of `shape`, calibrated so that the mean starting coverage of each shape lies
+    /// within the thesis's real range (27.8% on average, 22-41%; measured in the crate README over
+    /// garments drawn at random). Stiff single-layer towels and denim spring open as they fall and
+    /// get three accordions; the soft two-layer tops collapse into themselves (the simulator has no
+    /// self-collision, so layers do not hold each other apart) and get two gentle ones; sweaters,
+    /// the heaviest and softest, are also tilted and tossed more.
+    pub fn for_shape(shape: Shape) -> Crumple {
+        let gentle = Crumple {
+            accordions: 2,
+            squeeze: [0.72, 0.92],
+            wavelength: [0.1, 0.25],
+            tilt: 0.25,
+            height: 0.01,
+            toss: 0.3,
+        };
+        match shape {
+            Shape::Towel => Crumple { accordions: 3, squeeze: [0.45, 0.75], ..gentle },
+            Shape::Jeans => Crumple { accordions: 3, squeeze: [0.45, 0.8], ..gentle },
+            Shape::Sweater => Crumple { tilt: 0.45, toss: 0.45, ..gentle },
+            Shape::Tshirt | Shape::Shirt => gentle,
+        }
+    }
+
+    fn validate(&self) -> Result<(), SimError> {
+        let ok = |r: [f64; 2], lo: f64, hi: f64| {
+            r[0].is_finite() && r[1].is_finite() && lo <= r[0] && r[0] <= r[1] && r[1] <= hi
+        };
+        if self.accordions > 6 {
+            return Err(SimError::param("crumple.accordions", format!("{} must be at most 6", self.accordions)));
+        }
+        if !ok(self.squeeze, 0.1, 1.0) {
+            return Err(SimError::param("crumple.squeeze", "a range [lo, hi] within 0.1..=1"));
+        }
+        if !ok(self.wavelength, 0.02, 2.0) {
+            return Err(SimError::param("crumple.wavelength", "a range [lo, hi] within 0.02..=2 m"));
+        }
+        for (v, name, hi) in
+            [(self.tilt, "crumple.tilt", 1.6), (self.height, "crumple.height", 1.0), (self.toss, "crumple.toss", 3.0)]
+        {
+            if !(v.is_finite() && (0.0..=hi).contains(&v)) {
+                return Err(SimError::param(name, format!("{v} must be between 0 and {hi}")));
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Default for SceneOptions {
@@ -68,6 +140,7 @@ impl Default for SceneOptions {
             settle_speed: 0.02,
             jitter: 0.6,
             settle_damping: 2.0,
+            crumple: None,
         }
     }
 }
@@ -76,6 +149,9 @@ impl SceneOptions {
     /// Checks ranges.
     pub fn validate(&self) -> Result<(), SimError> {
         self.settings.validate()?;
+        if let Some(c) = &self.crumple {
+            c.validate()?;
+        }
         if let Some(f) = &self.fast {
             f.validate()?;
         }
@@ -144,11 +220,12 @@ pub fn flat_positions(garment: &GarmentMesh, centre: [f64; 3], yaw: f64, gap: f6
 /// over and piles up in folds; the simulation runs until it rests (at most `opts.drop_time`).
 pub fn drop_crumpled(
     garment: Arc<GarmentMesh>,
-    table: &Table,
+    workcell: &Workcell,
     opts: &SceneOptions,
     rng: &mut impl Rng,
 ) -> Result<World, SimError> {
     opts.validate()?;
+    let table = &workcell.table;
     let gap = 0.004;
     // Work in the pattern plane: (x, z) in-plane, then the height above it.
     let mut pts: Vec<[f64; 3]> = garment
@@ -164,12 +241,16 @@ pub fn drop_crumpled(
             [p.x, p.z, h]
         })
         .collect();
-    // Two crossing accordion folds, so the garment lands crumpled like a dropped one (the thesis's
+    // Crossing accordion folds, so the garment lands crumpled like a dropped one (the thesis's
     // runs start at 27.8% coverage), not merely wrinkled.
-    let dir: f64 = rng.random_range(0.0..std::f64::consts::TAU);
-    accordion(&mut pts, [dir.cos(), dir.sin()], rng.random_range(0.1..0.2), rng.random_range(0.55..0.85));
-    let cross = dir + std::f64::consts::FRAC_PI_2 + rng.random_range(-0.5..0.5);
-    accordion(&mut pts, [cross.cos(), cross.sin()], rng.random_range(0.12..0.25), rng.random_range(0.6..0.9));
+    let c = &opts.crumple.unwrap_or_else(|| Crumple::for_shape(garment.spec().shape));
+    let mut dir: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+    for _ in 0..c.accordions {
+        let lambda = rng.random_range(c.wavelength[0]..=c.wavelength[1]);
+        let squeeze = rng.random_range(c.squeeze[0]..=c.squeeze[1]);
+        accordion(&mut pts, [dir.cos(), dir.sin()], lambda, squeeze);
+        dir += std::f64::consts::FRAC_PI_2 + rng.random_range(-0.5..0.5);
+    }
     // Hang the sheet from a random vertex: in-plane "down" points from it to the centroid.
     let n = pts.len();
     let top = pts[rng.random_range(0..n)];
@@ -179,7 +260,7 @@ pub fn drop_crumpled(
     down = if len > 1e-6 { [down[0] / len, down[1] / len] } else { [0.0, -1.0] };
     let side = [-down[1], down[0]];
     let yaw: f64 = rng.random_range(0.0..std::f64::consts::TAU);
-    let tilt: f64 = rng.random_range(-0.6..0.6);
+    let tilt: f64 = rng.random_range(-c.tilt..=c.tilt);
     // Base-frame axes of the sheet: `side` horizontal, `down` mostly -z, the normal horizontal.
     let horizontal = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
     let normal0 = Vector3::new(-yaw.sin(), yaw.cos(), 0.0);
@@ -200,7 +281,7 @@ pub fn drop_crumpled(
     let target = Vector3::new(
         table.top_center[0] + rng.random_range(-0.1..0.1),
         table.top_center[1] + rng.random_range(-0.15..0.15),
-        table.top_z() + 0.01 - low,
+        table.top_z() + c.height - low,
     );
     let shift = Vector3::new(target.x - mid.x, target.y - mid.y, target.z);
     for p in &mut placed {
@@ -208,8 +289,9 @@ pub fn drop_crumpled(
     }
     let positions: Vec<Vec3> = placed.iter().map(|p| Vec3::new(p.x, p.y, p.z)).collect();
     let mut world = World::new(garment, &positions, Some(table.clone()), opts.fast.unwrap_or(opts.settings))?;
+    world.set_floor(Some(workcell.floor_z))?;
     let toss_dir: f64 = rng.random_range(0.0..std::f64::consts::TAU);
-    let toss = rng.random_range(0.0..0.8);
+    let toss = rng.random_range(0.0..=c.toss);
     world.set_velocity_all(Vec3::new(toss * toss_dir.cos(), toss * toss_dir.sin(), 0.0))?;
     // Let it fall, then until it lies still.
     let fall = opts.drop_time.min(0.6);
@@ -281,7 +363,7 @@ pub struct Hang {
     pub shape: Shape,
     /// Known configuration (the grasped segment).
     pub configuration: Configuration,
-    /// Garment instance.
+    /// Garment instance (0 for a garment drawn at random, `GarmentSpec::random`).
     pub instance: u8,
     /// The seed of the run.
     pub seed: u64,
@@ -318,9 +400,9 @@ pub fn hang(
     opts.validate()?;
     let garment = Arc::new(spec.build()?);
     let segments = Segments::of(&garment);
-    let mut rng = job_rng(seed, &[spec.shape.index() as u64, spec.instance as u64, configuration.get() as u64]);
+    let mut rng = job_rng(seed, &[spec.shape.index() as u64, spec.garment_ref().key(), configuration.get() as u64]);
     let vertex = segments.grasp_vertex(&garment, configuration, opts.jitter, &mut rng)?;
-    let mut world = drop_crumpled(garment.clone(), &workcell.table, opts, &mut rng)?;
+    let mut world = drop_crumpled(garment.clone(), workcell, opts, &mut rng)?;
     let (caught, settled) = grasp_and_hang(&mut world, Arm::Right, vertex, opts)?;
     let report = hang_report(&world, configuration, seed, vertex, caught, settled);
     Ok((world, report))

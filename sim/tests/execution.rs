@@ -14,7 +14,7 @@ fn closing_on_nothing_is_reported_and_a_grasp_lifts_cloth() {
     let cell = Workcell::default_lab();
     let garment = Arc::new(GarmentSpec::get(Shape::Towel, 4).unwrap().build().unwrap());
     let opts = SceneOptions { drop_time: 0.8, ..SceneOptions::default() };
-    let mut world = scene::drop_crumpled(garment, &cell.table, &opts, &mut job_rng(3, &[])).unwrap();
+    let mut world = scene::drop_crumpled(garment, &cell, &opts, &mut job_rng(3, &[])).unwrap();
     let p = world.positions()[0];
     let on = [p.x, p.y, p.z];
     let off = [0.3, 0.6, 0.2];

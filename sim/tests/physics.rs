@@ -59,7 +59,7 @@ fn a_dropped_garment_rests_on_the_table_not_through_it() {
     let garment = Arc::new(GarmentSpec::get(Shape::Tshirt, 1).unwrap().build().unwrap());
     let opts = SceneOptions::default();
     let mut rng = job_rng(5, &[1]);
-    let world = scene::drop_crumpled(garment, table, &opts, &mut rng).unwrap();
+    let world = scene::drop_crumpled(garment, &cell, &opts, &mut rng).unwrap();
     let top = table.top_z();
     let mut on_table = 0;
     for p in world.positions() {
@@ -91,4 +91,35 @@ fn the_same_seed_gives_the_same_hang() {
     assert_ne!(a.lowest_point, other.lowest_point);
     assert_eq!(a.vertices, spec.build().unwrap().vertex_count());
     assert!(a.caught > 0);
+}
+
+/// A towel pushed mostly over the table's edge slides off and comes to rest on the floor, not
+/// through it; it is dropped. The same towel lying on the middle of the table is not.
+#[test]
+fn a_towel_pushed_off_the_table_lands_on_the_floor_and_is_dropped() {
+    let cell = Workcell::default_lab();
+    let table = &cell.table;
+    let garment = Arc::new(GarmentSpec::get(Shape::Towel, 4).unwrap().build().unwrap());
+    let z = table.top_z() + 0.01;
+    let settings = SimSettings { rate_hz: 240.0, ..SimSettings::default() };
+    // Long side along y (yaw 0), 80% of it beyond the right-hand edge (y = -0.70 m).
+    let edge = table.top_center[1] - table.size[1] / 2.0;
+    let positions = flat_positions(&garment, [0.6, edge - 0.15, z], 0.0, 0.0);
+    let mut world = World::new(garment.clone(), &positions, Some(table.clone()), settings).unwrap();
+    world.set_floor(Some(cell.floor_z)).unwrap();
+    world.set_extra_damping(1.0);
+    world.advance(3.0).unwrap();
+    let placement = world.placement();
+    println!("{placement:?}");
+    assert!(placement.dropped(), "{placement:?}");
+    assert!(placement.on_floor > 0.2, "{placement:?}");
+    let lowest = world.lowest_vertex().1[2];
+    assert!(lowest > cell.floor_z - 0.01, "lowest vertex {lowest} under the floor at {}", cell.floor_z);
+
+    let positions = flat_positions(&garment, [0.6, 0.0, z], 0.0, 0.0);
+    let mut world = World::new(garment, &positions, Some(table.clone()), settings).unwrap();
+    world.set_floor(Some(cell.floor_z)).unwrap();
+    world.advance(0.5).unwrap();
+    assert!(!world.placement().dropped(), "{:?}", world.placement());
+    assert_eq!(world.placement().below_table, 0.0);
 }

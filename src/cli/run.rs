@@ -9,6 +9,7 @@ use drape_runtime::perception::Source;
 use drape_runtime::run::{Oracle, Perceiver, RunOptions, RunResult, run_sim};
 use drape_runtime::sim::SimScene;
 use drape_runtime::{Fingerprint, Gates, Library, LoadReport, TraceWriter};
+use drape_sim::GarmentRef;
 
 use super::{Exit, Format};
 
@@ -56,9 +57,13 @@ pub struct RunArgs {
     /// Simulated garment shape.
     #[arg(long, default_value_t = Shape::Towel)]
     shape: Shape,
-    /// Simulated garment instance 1..=4.
-    #[arg(long, default_value_t = 1)]
+    /// Simulated garment instance 1..=4 of the catalogue.
+    #[arg(long, default_value_t = 1, conflicts_with = "garment")]
     instance: u8,
+    /// Simulated garment: a catalogue instance (`2`) or one drawn at random from a seed
+    /// (`random:SEED`: realistic size and fabric, see `drape_sim::GarmentSpec::random`).
+    #[arg(long)]
+    garment: Option<GarmentRef>,
     /// Simulated known configuration 1..=10 (where the garment is grasped).
     #[arg(long, default_value = "3")]
     configuration: Configuration,
@@ -95,6 +100,17 @@ pub struct RunArgs {
     /// `--backend csv`: where the CSV goes (default: beside the trace, `.csv`).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Write top-view pictures of the run into this folder (simulator): the crumpled garment, the
+    /// lifted one, the plan's start, every step, the end; numbered PNGs, `contact-sheet.png` and
+    /// `run.gif`.
+    #[arg(long)]
+    frames: Option<PathBuf>,
+}
+
+impl RunArgs {
+    fn garment(&self) -> GarmentRef {
+        self.garment.unwrap_or(GarmentRef::Catalogue(self.instance))
+    }
 }
 
 /// `--backend csv`: the plan for `--shape`/`--configuration` executed into the thesis CSV (no
@@ -149,10 +165,12 @@ fn run_csv(
         perception: "none".into(),
         shape: Some(id.shape.to_string()),
         configuration: Some(id.configuration.get()),
+        garment: None,
         plan: Some(id.to_string()),
         outcome: name.into(),
         coverage_before: None,
         coverage_after: None,
+        dropped: false,
         duration_s: exec.robot_time,
         trace: path.to_path_buf(),
     };
@@ -185,10 +203,11 @@ fn usage(message: impl std::fmt::Display) -> Exit {
 /// hanging in the plan's configuration, with the simulator's ground truth as perception.
 pub(crate) fn sim_run(
     plan: PathBuf,
-    instance: u8,
+    garment: GarmentRef,
     seed: u64,
     workcell: Option<PathBuf>,
     trace: Option<PathBuf>,
+    frames: Option<PathBuf>,
     format: Format,
 ) -> Exit {
     let id = match drape_compiler::plan::Plan::load(&plan) {
@@ -201,7 +220,8 @@ pub(crate) fn sim_run(
         perception: Some(Perception::Oracle),
         models: None,
         shape: id.shape,
-        instance,
+        instance: 1,
+        garment: Some(garment),
         configuration: id.configuration,
         seed,
         plans: Some(plan),
@@ -213,6 +233,7 @@ pub(crate) fn sim_run(
         no_shape_restriction: false,
         fine_tune: FineTune::Measure,
         out: None,
+        frames,
     };
     run(args, format)
 }
@@ -309,14 +330,12 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
     // with the other arm holding is refused by the executor before anything moves.
     let truth = drape_core::StrategyId { shape: args.shape, configuration: args.configuration };
     let lift_arm = lib.get(truth).map_or(drape_core::Arm::Right, |p| p.start.holding);
-    let scene = SimScene {
-        shape: args.shape,
-        instance: args.instance,
-        configuration: args.configuration,
-        seed: args.seed,
-        lift_arm,
-    };
-    let mut opts = RunOptions { gates, ..RunOptions::default() };
+    let garment = args.garment();
+    if let Err(e) = garment.spec(args.shape) {
+        return usage(e);
+    }
+    let scene = SimScene { shape: args.shape, garment, configuration: args.configuration, seed: args.seed, lift_arm };
+    let mut opts = RunOptions { gates, frames: args.frames.is_some(), ..RunOptions::default() };
     if args.fine_tune == FineTune::Designed {
         opts.executor.fine_tune_mode = drape_runtime::FineTuneMode::Designed;
     }
@@ -332,6 +351,13 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
         Ok(r) => r,
         Err(e) => return usage(e),
     };
+    let written = match &args.frames {
+        Some(dir) => match drape_sim::frames::write_frames(dir, &result.frames) {
+            Ok(w) => Some(w),
+            Err(e) => return usage(format!("cannot write the frames: {e}")),
+        },
+        None => None,
+    };
     let exit = if result.report.outcome == "completed" { Exit::Ok } else { Exit::Abort };
     match format {
         Format::Json => match serde_json::to_string(&result.report) {
@@ -340,12 +366,28 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
                 if let Some(r) = &result.reason {
                     eprintln!("{}: {r}", result.report.outcome);
                 }
+                if let Some(d) = &result.dropped {
+                    eprintln!("{}", dropped_line(d));
+                }
             }
             Err(e) => return usage(format!("cannot print JSON: {e}")),
         },
         _ => print_human(&result, &lib, &load, &origin, &path),
     }
+    if let (Some(w), Some(dir)) = (&written, &args.frames) {
+        let sheet = w.sheet.as_ref().map_or(String::new(), |p| format!(", {}", p.display()));
+        eprintln!("frames: {} pictures in {}{sheet}", w.frames.len(), dir.display());
+    }
     exit
+}
+
+fn dropped_line(d: &drape_sim::physics::Placement) -> String {
+    format!(
+        "DROPPED: at t = {:.1} s no gripper held the garment and {:.0}% of it was off the table ({:.0}% on the floor)",
+        d.time,
+        100.0 * d.below_table,
+        100.0 * d.on_floor
+    )
 }
 
 fn print_human(r: &RunResult, lib: &Library, load: &LoadReport, origin: &str, path: &Path) {
@@ -381,8 +423,17 @@ fn print_human(r: &RunResult, lib: &Library, load: &LoadReport, origin: &str, pa
         outcome.push_str(&format!(": {reason}"));
     }
     println!("  outcome        {outcome}");
+    if let Some(d) = &r.dropped {
+        println!("  garment        {}", dropped_line(d));
+    }
     let pct = |c: Option<f64>| c.map_or("-".into(), |c| format!("{:.1}%", 100.0 * c));
-    let held = if rep.outcome == "completed" { "" } else { " (the run stopped: the garment is still held)" };
+    let held = if r.dropped.is_some() {
+        " (of what is left on the table: the garment was dropped)"
+    } else if rep.outcome == "completed" {
+        ""
+    } else {
+        " (the run stopped: the garment is still held)"
+    };
     println!("  coverage       {} before, {} after{held}", pct(rep.coverage_before), pct(rep.coverage_after));
     println!("  duration       {:.1} s robot time ({:.1} s wall, simulation included)", rep.duration_s, r.wall_s);
     println!("  trace          {}", path.display());

@@ -9,7 +9,7 @@ use drape_core::{Configuration, Shape};
 use drape_robot::{CameraRole, Workcell};
 use drape_sim::camera::{self, Noise, RenderScene};
 use drape_sim::dataset::{self, GarnetOptions, KcnetOptions};
-use drape_sim::{AtlasOptions, GarmentSpec, SceneOptions, Segments, SimError};
+use drape_sim::{AtlasOptions, GarmentRef, GarmentSpec, SceneOptions, Segments, SimError};
 
 use super::{Exit, Format};
 
@@ -30,18 +30,26 @@ enum SimCommand {
     Run {
         /// The plan (`<shape>-<n>.plan.ron`, from `drape compile`).
         plan: PathBuf,
-        /// Garment instance 1..=4.
-        #[arg(long, default_value_t = 1)]
+        /// Garment instance 1..=4 of the catalogue.
+        #[arg(long, default_value_t = 1, conflicts_with = "garment")]
         instance: u8,
+        /// The garment: a catalogue instance (`2`) or one drawn at random from a seed (`random:SEED`).
+        #[arg(long)]
+        garment: Option<GarmentRef>,
         /// Seed of the drop, grasp and camera noise.
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Where the run trace goes (a file, or a folder for a fresh `run-*.jsonl`).
         #[arg(long)]
         trace: Option<PathBuf>,
+        /// Write top-view pictures of the run into this folder: numbered PNGs (crumpled, lifted,
+        /// start, each step, settled), `contact-sheet.png` and `run.gif`.
+        #[arg(long)]
+        frames: Option<PathBuf>,
     },
-    /// Every strategy of a library on simulated garments (instances x seeds, the simulator's ground
-    /// truth as perception): runs completed, flattened (coverage >= 90%), where the others stop.
+    /// Every strategy of a library on simulated garments (catalogue instances or garments drawn at
+    /// random from seeds, x run seeds; the simulator's ground truth as perception), in parallel:
+    /// runs completed, flat (coverage >= 90%), dropped, coverage, robot time, where the others stop.
     Survey {
         /// The strategy library (default: `strategies/` of this repository).
         #[arg(long)]
@@ -52,18 +60,33 @@ enum SimCommand {
         /// Only these configurations.
         #[arg(long, value_delimiter = ',')]
         configuration: Vec<Configuration>,
-        /// Garment instances.
-        #[arg(long, value_delimiter = ',', default_values_t = [1u8, 2, 3, 4])]
+        /// The garments of each strategy: `random:N` (N garments drawn at random per strategy, from
+        /// `--garment-seeds`) or catalogue instances (`1,2,3,4`).
+        #[arg(long, default_value = "random:3")]
+        garments: String,
+        /// First seed of the random garments (configuration c of a shape gets the seeds
+        /// FIRST + (c - 1) * N ..); the library was designed on the catalogue and seeds below 1000.
+        #[arg(long, default_value_t = 1000)]
+        garment_seeds: u64,
+        /// Catalogue instances (the same as `--garments 1,2`).
+        #[arg(long, value_delimiter = ',', conflicts_with = "garments")]
         instances: Vec<u8>,
-        /// Runs per instance.
-        #[arg(long, default_value_t = 1)]
+        /// Run seeds per garment.
+        #[arg(long, default_value_t = 2)]
         seeds: u32,
-        /// First seed.
+        /// First run seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Where the runs' traces go (default: `drape-survey/` in the temporary folder).
+        /// Where the runs' traces go, in a fresh `survey-*` folder (default: `drape-survey/` in the
+        /// temporary folder).
         #[arg(long)]
         traces: Option<PathBuf>,
+        /// Worker threads (0 = all cores).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// No progress bar: one line per run on stderr (also when stderr is not a terminal).
+        #[arg(long)]
+        quiet: bool,
     },
     /// The ten grasp segments of a shape on the flat garment (thesis Fig. 6.4).
     Segments {
@@ -139,8 +162,11 @@ enum SimCommand {
         #[arg(long)]
         configuration: Configuration,
         /// Garment instance 1..=4.
-        #[arg(long, default_value_t = 1)]
+        #[arg(long, default_value_t = 1, conflicts_with = "garment")]
         instance: u8,
+        /// The garment: a catalogue instance (`2`) or one drawn at random (`random:SEED`).
+        #[arg(long)]
+        garment: Option<GarmentRef>,
         /// Seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -313,18 +339,39 @@ fn run_command(
     let json = format == Format::Json;
     match command {
         // The plan's workcell is the one it was compiled against, found as `drape run` finds it.
-        SimCommand::Run { plan, instance, seed, trace } => {
-            Ok(super::run::sim_run(plan, instance, seed, workcell_path.map(Into::into), trace, format))
+        SimCommand::Run { plan, instance, garment, seed, trace, frames } => {
+            let garment = garment.unwrap_or(GarmentRef::Catalogue(instance));
+            Ok(super::run::sim_run(plan, garment, seed, workcell_path.map(Into::into), trace, frames, format))
         }
-        SimCommand::Survey { strategies, shape, configuration, instances, seeds, seed, traces } => {
-            let opts = super::survey::SurveyOptions {
+        SimCommand::Survey {
+            strategies,
+            shape,
+            configuration,
+            garments,
+            garment_seeds,
+            instances,
+            seeds,
+            seed,
+            traces,
+            threads,
+            quiet,
+        } => {
+            let garments = if instances.is_empty() {
+                garments
+            } else {
+                instances.iter().map(u8::to_string).collect::<Vec<_>>().join(",")
+            };
+            let opts = super::survey::SurveyArgs {
                 strategies,
                 shapes: shape,
                 configurations: configuration,
-                instances,
+                garments,
+                garment_seeds,
                 seeds,
                 seed,
                 traces,
+                threads,
+                quiet,
             };
             Ok(super::survey::survey(opts, format))
         }
@@ -464,8 +511,9 @@ fn run_command(
             }
             Ok(if failed > 0 { Exit::Diagnostics } else { Exit::Ok })
         }
-        SimCommand::Hang { shape, configuration, instance, seed, depth_png, mask_png, no_noise } => {
-            let spec = GarmentSpec::get(shape, instance)?;
+        SimCommand::Hang { shape, configuration, instance, garment, seed, depth_png, mask_png, no_noise } => {
+            let garment = garment.unwrap_or(GarmentRef::Catalogue(instance));
+            let spec = garment.spec(shape)?;
             let (world, report) = drape_sim::hang(&spec, configuration, seed, workcell, &SceneOptions::default())?;
             if depth_png.is_some() || mask_png.is_some() {
                 let cam = workcell.camera(CameraRole::Configuration).ok_or_else(|| SimError::InvalidParameter {
@@ -487,7 +535,7 @@ fn run_command(
             }
             let (g, l) = (report.grasp, report.lowest_point);
             out!(
-                "{shape}/{configuration} instance {instance} seed {seed}: held at ({:.3}, {:.3}, {:.3}), lowest point ({:.3}, {:.3}, {:.3}), {:.3} m below; max stretch {:.3}; {}",
+                "{shape}/{configuration} {garment} seed {seed}: held at ({:.3}, {:.3}, {:.3}), lowest point ({:.3}, {:.3}, {:.3}), {:.3} m below; max stretch {:.3}; {}",
                 g[0],
                 g[1],
                 g[2],

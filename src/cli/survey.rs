@@ -1,108 +1,40 @@
-//! `drape sim survey`: every strategy of a library on simulated garments (instances x seeds),
-//! with the simulator's ground truth as perception: how many runs complete, where the others
-//! stop, and the coverage before and after. The figure a strategy author tunes against.
+//! `drape sim survey`: every strategy of a library on simulated garments x run seeds, in parallel
+//! (the work is `drape_runtime::survey`; this parses, shows progress and prints).
 
-use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::PathBuf;
 
 use drape_compiler::Target;
 use drape_core::{Configuration, Shape, StrategyId};
-use drape_runtime::run::{Oracle, RunOptions, run_sim};
-use drape_runtime::sim::SimScene;
-use drape_runtime::{Library, TraceWriter};
-use serde::Serialize;
+use drape_runtime::Library;
+use drape_runtime::run::RunOptions;
+use drape_runtime::survey::{self, FLAT, Garments, Summary, SurveyOptions, SurveyReport, SurveyRun};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use super::{Exit, Format};
 
-/// Coverage after a run at or above this counts as flattened (the goal's 90%).
-const FLATTENED: f64 = 0.90;
-
-/// What to survey.
-pub struct SurveyOptions {
+/// What to survey, as given on the command line.
+pub struct SurveyArgs {
     /// The strategy library (default: `strategies/` of this repository).
     pub strategies: Option<PathBuf>,
     /// Only these shapes (all when empty).
     pub shapes: Vec<Shape>,
     /// Only these configurations (all when empty).
     pub configurations: Vec<Configuration>,
-    /// Garment instances.
-    pub instances: Vec<u8>,
-    /// Seeds per instance, from `seed`.
+    /// `random:N` or catalogue instances `1,2,3,4`.
+    pub garments: String,
+    /// First seed of the random garments.
+    pub garment_seeds: u64,
+    /// Run seeds per garment, from `seed`.
     pub seeds: u32,
-    /// First seed.
+    /// First run seed.
     pub seed: u64,
     /// Where the runs' traces go (default: `drape-survey/` in the temporary folder).
     pub traces: Option<PathBuf>,
-}
-
-/// One run.
-#[derive(Debug, Serialize)]
-struct Run {
-    strategy: String,
-    instance: u8,
-    seed: u64,
-    outcome: String,
-    coverage_before: Option<f64>,
-    coverage_after: Option<f64>,
-    duration_s: f64,
-    /// Why it stopped, in a few words (`None` when it completed).
-    stopped_at: Option<String>,
-    trace: PathBuf,
-}
-
-/// One strategy's runs summarised.
-#[derive(Debug, Serialize)]
-struct Summary {
-    strategy: String,
-    runs: usize,
-    completed: usize,
-    /// Completed with coverage after at or above 90%.
-    flattened: usize,
-    /// Medians over the completed runs.
-    coverage_before: Option<f64>,
-    coverage_after: Option<f64>,
-}
-
-#[derive(Debug, Serialize)]
-struct Report {
-    runs: Vec<Run>,
-    strategies: Vec<Summary>,
-    total: Summary,
-    /// How the runs that did not complete stopped, with their counts.
-    stopped_at: BTreeMap<String, usize>,
-}
-
-/// A reason in a few words: what kind of check stopped the run.
-fn kind_of(reason: &str) -> String {
-    for (needle, kind) in [
-        ("outside the verified envelope", "fine-tune correction outside the verified envelope"),
-        ("no garment point", "fine-tune: no garment point near the designed point"),
-        ("closed on nothing", "a gripper closed on nothing"),
-        ("no compiled plan", "no strategy"),
-    ] {
-        if reason.contains(needle) {
-            return kind.into();
-        }
-    }
-    reason.chars().take(60).collect()
-}
-
-fn median(mut v: Vec<f64>) -> Option<f64> {
-    v.sort_by(f64::total_cmp);
-    (!v.is_empty()).then(|| v[v.len() / 2])
-}
-
-fn summarise(strategy: String, runs: &[&Run]) -> Summary {
-    let done: Vec<&&Run> = runs.iter().filter(|r| r.outcome == "completed").collect();
-    Summary {
-        strategy,
-        runs: runs.len(),
-        completed: done.len(),
-        flattened: done.iter().filter(|r| r.coverage_after.is_some_and(|c| c >= FLATTENED)).count(),
-        coverage_before: median(done.iter().filter_map(|r| r.coverage_before).collect()),
-        coverage_after: median(done.iter().filter_map(|r| r.coverage_after).collect()),
-    }
+    /// Worker threads (0 = all cores).
+    pub threads: usize,
+    /// No progress bar (one line per run instead).
+    pub quiet: bool,
 }
 
 fn usage(message: impl std::fmt::Display) -> Exit {
@@ -110,12 +42,36 @@ fn usage(message: impl std::fmt::Display) -> Exit {
     Exit::Usage
 }
 
-/// Runs `drape sim survey`.
-pub fn survey(opts: SurveyOptions, format: Format) -> Exit {
-    if opts.instances.is_empty() || opts.seeds == 0 {
-        return usage("a survey needs at least one instance and one seed");
+/// `random:N` or a list of catalogue instances.
+fn parse_garments(text: &str, first_seed: u64) -> Result<Garments, String> {
+    let text = text.trim();
+    if let Some(n) = text.strip_prefix("random:") {
+        let count: u32 = n.parse().map_err(|_| format!("--garments {text}: random:N needs a whole number N"))?;
+        if count == 0 {
+            return Err("--garments random:0 runs nothing; give random:1 or more".into());
+        }
+        return Ok(Garments::Random { count, first_seed });
     }
-    let Some(dir) = opts.strategies.clone().or_else(super::run::default_strategies) else {
+    let instances: Result<Vec<u8>, String> = text
+        .split(',')
+        .map(|s| match s.trim().trim_start_matches('#').parse::<u8>() {
+            Ok(n) if (1..=4).contains(&n) => Ok(n),
+            _ => Err(format!("--garments: `{s}` is not a catalogue instance 1 to 4 (or give random:N)")),
+        })
+        .collect();
+    instances.map(Garments::Catalogue)
+}
+
+/// Runs `drape sim survey`.
+pub fn survey(args: SurveyArgs, format: Format) -> Exit {
+    let garments = match parse_garments(&args.garments, args.garment_seeds) {
+        Ok(g) => g,
+        Err(e) => return usage(e),
+    };
+    if args.seeds == 0 {
+        return usage("a survey needs at least one seed (--seeds 1 or more)");
+    }
+    let Some(dir) = args.strategies.clone().or_else(super::run::default_strategies) else {
         return usage("no strategy library: run from the drape repository, or give --strategies DIR");
     };
     let target = match Target::load(&dir.join("workcell.ron")) {
@@ -125,8 +81,8 @@ pub fn survey(opts: SurveyOptions, format: Format) -> Exit {
     let (library, load) = Library::compile(std::slice::from_ref(&dir), &target);
     let ids: Vec<StrategyId> = library
         .ids()
-        .filter(|id| opts.shapes.is_empty() || opts.shapes.contains(&id.shape))
-        .filter(|id| opts.configurations.is_empty() || opts.configurations.contains(&id.configuration))
+        .filter(|id| args.shapes.is_empty() || args.shapes.contains(&id.shape))
+        .filter(|id| args.configurations.is_empty() || args.configurations.contains(&id.configuration))
         .collect();
     if ids.is_empty() {
         return usage(format!(
@@ -135,74 +91,52 @@ pub fn survey(opts: SurveyOptions, format: Format) -> Exit {
             load.loaded.len()
         ));
     }
-    let traces = opts.traces.clone().unwrap_or_else(|| std::env::temp_dir().join("drape-survey"));
-    let total = ids.len() * opts.instances.len() * opts.seeds as usize;
-    let mut runs = Vec::with_capacity(total);
-    for id in &ids {
-        let plan = library.get(*id).expect("listed by the library");
-        for &instance in &opts.instances {
-            for seed in opts.seed..opts.seed + opts.seeds as u64 {
-                let scene = SimScene {
-                    shape: id.shape,
-                    instance,
-                    configuration: id.configuration,
-                    seed,
-                    lift_arm: plan.start.holding,
-                };
-                let path = TraceWriter::fresh_path(&traces);
-                let trace = match TraceWriter::create(&path) {
-                    Ok(t) => t,
-                    Err(e) => return usage(e),
-                };
-                let result = match run_sim(
-                    &scene,
-                    &library,
-                    &target.robot,
-                    &target.workcell,
-                    &mut Oracle,
-                    &RunOptions::default(),
-                    trace,
-                ) {
-                    Ok(r) => r,
-                    Err(e) => return usage(format!("{id} on instance {instance}, seed {seed}: {e}")),
-                };
-                let rep = result.report;
-                let run = Run {
-                    strategy: id.to_string(),
-                    instance,
-                    seed,
-                    stopped_at: (rep.outcome != "completed").then(|| kind_of(result.reason.as_deref().unwrap_or(""))),
-                    outcome: rep.outcome,
-                    coverage_before: rep.coverage_before,
-                    coverage_after: rep.coverage_after,
-                    duration_s: rep.duration_s,
-                    trace: rep.trace,
-                };
-                let pct = |c: Option<f64>| c.map_or("-".into(), |c| format!("{:.1}%", c * 100.0));
-                eprintln!(
-                    "[{}/{total}] {id} #{instance} seed {seed}: {} ({} -> {}){}",
-                    runs.len() + 1,
-                    run.outcome,
-                    pct(run.coverage_before),
-                    pct(run.coverage_after),
-                    run.stopped_at.as_ref().map_or(String::new(), |s| format!(": {s}"))
-                );
-                runs.push(run);
-            }
+    let opts = SurveyOptions {
+        strategies: ids,
+        garments,
+        seeds: args.seeds,
+        seed: args.seed,
+        traces: args.traces.clone().unwrap_or_else(|| std::env::temp_dir().join("drape-survey")),
+        run: RunOptions::default(),
+        threads: args.threads,
+    };
+    let total = opts.strategies.len() * opts.garments.len() * opts.seeds as usize;
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::with_draw_target(Some(total as u64), ProgressDrawTarget::stderr())
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} runs, eta {eta}  {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    let pct = |c: Option<f64>| c.map_or("-".into(), |c| format!("{:.1}%", c * 100.0));
+    let progress = |run: &SurveyRun, done: usize, total: usize| {
+        let drop = if run.dropped { ", DROPPED" } else { "" };
+        let line = format!(
+            "[{done}/{total}] {} {} seed {}: {} ({} -> {}{drop}){}",
+            run.strategy,
+            run.garment,
+            run.seed,
+            run.outcome,
+            pct(run.coverage_before),
+            pct(run.coverage_after),
+            run.stopped_at.as_ref().map_or(String::new(), |s| format!(": {s}"))
+        );
+        // A bar that is not drawn (stderr is not a terminal, or --quiet) prints nothing: say it plainly.
+        if bar.is_hidden() {
+            eprintln!("{line}");
+        } else {
+            bar.println(line);
         }
-    }
-    let strategies = ids
-        .iter()
-        .map(|id| summarise(id.to_string(), &runs.iter().filter(|r| r.strategy == id.to_string()).collect::<Vec<_>>()))
-        .collect();
-    let mut stopped_at = BTreeMap::new();
-    for r in &runs {
-        if let Some(s) = &r.stopped_at {
-            *stopped_at.entry(s.clone()).or_insert(0) += 1;
-        }
-    }
-    let report =
-        Report { total: summarise("all".into(), &runs.iter().collect::<Vec<_>>()), runs, strategies, stopped_at };
+        bar.inc(1);
+    };
+    let report = match survey::survey(&library, &target.robot, &target.workcell, &opts, &progress) {
+        Ok(r) => r,
+        Err(e) => return usage(e),
+    };
+    bar.finish_and_clear();
     let mut out = std::io::stdout().lock();
     let _ = match format {
         Format::Json => match serde_json::to_string_pretty(&report) {
@@ -214,27 +148,54 @@ pub fn survey(opts: SurveyOptions, format: Format) -> Exit {
     Exit::Ok
 }
 
-fn print_table(out: &mut impl Write, r: &Report) -> std::io::Result<()> {
+fn print_table(out: &mut impl Write, r: &SurveyReport) -> std::io::Result<()> {
     let pct = |c: Option<f64>| c.map_or("-".into(), |c| format!("{:.1}%", c * 100.0));
+    let secs = |c: Option<f64>| c.map_or("-".into(), |c| format!("{c:.1} s"));
+    writeln!(out, "drape sim survey: {}, {} run seeds each; oracle perception", r.garments, r.seeds)?;
     writeln!(
         out,
-        "{:<12} {:>5} {:>10} {:>10}  {:>16}  (medians over completed runs; oracle perception)",
-        "strategy", "runs", "completed", "flattened", "coverage"
+        "{:<12} {:>5} {:>9} {:>6} {:>7}  {:>12} {:>14} {:>11}",
+        "", "runs", "completed", "flat", "dropped", "median after", "mean start", "robot time"
     )?;
-    for s in r.strategies.iter().chain(std::iter::once(&r.total)) {
+    let row = |out: &mut dyn Write, s: &Summary| {
         writeln!(
             out,
-            "{:<12} {:>5} {:>10} {:>10}  {:>7} -> {:<7}",
-            s.strategy,
+            "{:<12} {:>5} {:>9} {:>6} {:>7}  {:>12} {:>14} {:>11}",
+            s.name,
             s.runs,
             s.completed,
-            s.flattened,
-            pct(s.coverage_before),
-            pct(s.coverage_after)
-        )?;
+            s.flat,
+            s.dropped,
+            pct(s.median_coverage_after),
+            pct(s.mean_coverage_before),
+            secs(s.median_robot_s)
+        )
+    };
+    for s in &r.strategies {
+        row(out, s)?;
     }
+    writeln!(out, "per shape")?;
+    for s in &r.shapes {
+        row(out, s)?;
+    }
+    row(out, &r.total)?;
+    writeln!(
+        out,
+        "flat: completed, not dropped, coverage after >= {:.0}%; median after over all runs (refused = 0); robot time: median of the completed runs",
+        FLAT * 100.0
+    )?;
     for (kind, n) in &r.stopped_at {
         writeln!(out, "stopped {n:>4} x  {kind}")?;
     }
+    writeln!(
+        out,
+        "wall time {:.1} s for {} runs on {} threads ({:.1} s per run on one thread, {:.2} s per run overall); traces in {}",
+        r.wall_s,
+        r.runs.len(),
+        r.threads,
+        r.mean_run_wall_s,
+        r.wall_s / r.runs.len().max(1) as f64,
+        r.traces.display()
+    )?;
     Ok(())
 }

@@ -201,3 +201,51 @@ pub fn grasp_plan(
 pub fn yaw(q: UnitQuaternion<f64>, a: f64) -> UnitQuaternion<f64> {
     UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a) * q
 }
+
+/// A plan that pushes the garment off the table: the right arm carries it from the lift pose past
+/// the table's right-hand edge (y = -0.70 m) and lets go, then waits for it to fall.
+pub fn push_off_plan(robot: &Robot, start: PerArm<[f64; 7]>) -> Plan {
+    let beside = ik(robot, Arm::Right, &down([0.45, -0.82, 0.10]), &start.right);
+    let carry = Trajectory {
+        motion: Motion::Joint,
+        fine_tune_slot: None,
+        points: vec![
+            wp(0.0, Arm::Right, point(robot, Arm::Right, start.right)),
+            wp(3.0, Arm::Right, point(robot, Arm::Right, beside)),
+        ],
+    };
+    let steps = vec![
+        step(0, StepKind::Move, "move right to beside the table", vec![Action::Move(carry)]),
+        step(
+            1,
+            StepKind::Release,
+            "release right",
+            vec![Action::Gripper { arm: Arm::Right, command: GripperCommand::Open }],
+        ),
+        step(2, StepKind::Wait, "wait 1.5 s", vec![Action::Wait { duration: 1.5 }]),
+    ];
+    let plan = Plan {
+        schema: PLAN_SCHEMA,
+        header: Header {
+            drape_version: "0.1.0".into(),
+            strategy: StrategyId { shape: Shape::Towel, configuration: Configuration::new(3).unwrap() },
+            description: "hand-built test plan that drops the garment".into(),
+            source: "tests/hand-built.drape".into(),
+            hashes: Hashes { source: "s".into(), robot: ROBOT_HASH.into(), workcell: WORKCELL_HASH.into() },
+            tool_offset: robot.tool_offset(),
+            timing: ron::from_str("(velocity_scale: 0.5, acceleration: 1.0, cartesian_speed: 0.1)").unwrap(),
+            duration: 5.0,
+        },
+        start: StartState {
+            holding: Arm::Right,
+            joints: start,
+            poses: PerArm {
+                left: point(robot, Arm::Left, start.left).pose,
+                right: point(robot, Arm::Right, start.right).pose,
+            },
+        },
+        steps,
+        fine_tune_slots: vec![],
+    };
+    Plan::from_ron(&plan.to_ron(), std::path::Path::new("hand-built")).unwrap()
+}
