@@ -311,6 +311,9 @@ pub fn run_sim(
             None => "stopped".into(),
         });
     }
+    for g in backend.grasp_truth() {
+        trace.write(Record::Note { step: None, message: format!("simulator ground truth: {g}") })?;
+    }
     let settled = backend.settle(opts.end_settle);
     backend.frame("settled");
     frames.extend(backend.take_frames());
