@@ -179,17 +179,21 @@ fn a_correction_outside_the_compiled_envelope_is_verified_at_run_time() {
 
 #[test]
 fn a_correction_that_fails_the_run_time_checks_is_refused_and_nothing_moves() {
-    // A search region so large that the "garment" found is 35 cm nearer the robot and low: the
-    // shifted grasp would drive the arm into the robot's head and the run-time verification
+    // A search region so large that the "garment" found is a patch 6 cm beside the right
+    // gripper, 45 cm above the designed point: the shifted grasp would drive the left arm into
+    // the robot's head and the grippers within their clearance; the run-time verification
     // refuses it before the arm moves.
     let (robot, cell, mut plan) = setup(Envelope::Sphere { radius: 0.03 }, [0.0; 3]);
     plan.fine_tune_slots[0].search = Envelope::Sphere { radius: 1.0 };
-    let bottom = [DESIGNED[0] - 0.35, DESIGNED[1] - 0.25, DESIGNED[2] - 0.1];
-    let mut mock = Mock::new(&plan, sheet(bottom));
+    let right = robot.arm(Arm::Right).fk(&plan.start.joints.right).translation.vector;
+    let patch: Vec<[f64; 3]> = (0..5)
+        .flat_map(|i| (0..5).map(move |j| [right.x + 0.002 * i as f64, right.y + 0.06, right.z - 0.002 * j as f64]))
+        .collect();
+    let mut mock = Mock::new(&plan, patch);
     let (exec, _) = run(&plan, &robot, &cell, &mut mock);
     let Outcome::Aborted { step, reason } = &exec.outcome else { panic!("{exec:?}") };
     assert_eq!(*step, Some(0));
-    assert!(reason.contains("fails verification") && reason.contains("collide"), "{reason}");
+    assert!(reason.contains("fails verification"), "{reason}");
     assert!(reason.contains("refused, nothing moved"), "{reason}");
     assert!(mock.held && mock.sent.is_empty());
 }

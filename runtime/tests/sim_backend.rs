@@ -27,7 +27,9 @@ fn backend(
     let (robot, cell) = support::robot_cell();
     let prepared = prepare(&towel(seed), &cell, &SceneOptions::default()).unwrap();
     assert!(prepared.caught > 0);
-    let start = support::start_joints(&robot);
+    // Held to the right of the middle, so that the left arm can come down onto the lowest point
+    // without its forearm meeting the right gripper.
+    let start = support::start_joints_holding(&robot, [0.55, -0.20, 0.45]);
     let plan_start = drape_compiler::plan::StartState {
         holding: Arm::Right,
         joints: start,

@@ -28,6 +28,17 @@ pub fn down(p: [f64; 3]) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::from(Vector3::from(p)), drape_sim::physics::hold_orientation())
 }
 
+/// The left grasps' orientation: from above the left side, pointing down and right at 45 degrees
+/// (as the library's strategies grasp): under a garment held by the right gripper, an approach
+/// from straight above would bring the forearm into the right gripper.
+pub fn side(p: [f64; 3]) -> Isometry3<f64> {
+    let q = drape_robot::nalgebra::UnitQuaternion::from_axis_angle(
+        &drape_robot::nalgebra::Vector3::x_axis(),
+        0.75 * std::f64::consts::PI,
+    );
+    Isometry3::from_parts(Translation3::from(Vector3::from(p)), q)
+}
+
 pub fn ik(robot: &Robot, arm: Arm, pose: &Isometry3<f64>, seed: &[f64; 7]) -> [f64; 7] {
     let opts = IkOptions { closest_to_seed: true, ..IkOptions::default() };
     robot.arm(arm).solve_ik(&IkTarget::full(*pose), seed, &opts).unwrap_or_else(|e| panic!("{e}")).joints
@@ -59,6 +70,11 @@ fn step(index: usize, kind: StepKind, label: &str, actions: Vec<Action>) -> Step
 /// Where each arm starts: the right holds the garment at the lift pose, the left waits beside
 /// the table.
 pub fn start_joints(robot: &Robot) -> PerArm<[f64; 7]> {
+    start_joints_holding(robot, [0.55, 0.01, 0.40])
+}
+
+/// [`start_joints`] with the right arm holding at `hold` (pointing down).
+pub fn start_joints_holding(robot: &Robot, hold: [f64; 3]) -> PerArm<[f64; 7]> {
     let left = ik(robot, Arm::Left, &down([0.60, 0.45, 0.10]), &robot.arm(Arm::Left).mid_range());
     // Collision-free, as a compiled plan's start is (the run-time checks of corrections see it).
     let (_, cell) = robot_cell();
@@ -67,7 +83,7 @@ pub fn start_joints(robot: &Robot) -> PerArm<[f64; 7]> {
     let right = model
         .solve_ik_collision_free(
             Arm::Right,
-            &IkTarget::full(down([0.55, 0.01, 0.40])),
+            &IkTarget::full(down(hold)),
             &robot.arm(Arm::Right).mid_range(),
             &left,
             &opts,
@@ -80,22 +96,22 @@ pub fn start_joints(robot: &Robot) -> PerArm<[f64; 7]> {
 
 /// The left arm's waypoints for a grasp at `target`: from `from` to 10 cm above, then straight
 /// down in `n` pieces (joints solved along the line, each seeded from the previous).
-fn grasp_waypoints(robot: &Robot, from: [f64; 7], target: [f64; 3], n: usize) -> Vec<[f64; 7]> {
-    let above = [target[0], target[1], target[2] + 0.10];
-    // Collision-free (elbow down), as the compiler would solve it.
+fn grasp_waypoints(robot: &Robot, from: [f64; 7], right: [f64; 7], target: [f64; 3], n: usize) -> Vec<[f64; 7]> {
+    let at = side;
+    let beside = [target[0], target[1] + 0.07, target[2] + 0.07];
+    // Collision-free, as the compiler would solve it.
     let (_, cell) = robot_cell();
     let model = drape_robot::CollisionModel::with_workcell(robot, &cell);
-    let right = start_joints(robot).right;
     let opts = IkOptions { closest_to_seed: true, ..IkOptions::default() };
     let mut q = model
-        .solve_ik_collision_free(Arm::Left, &IkTarget::full(down(above)), &from, &right, &opts, 50)
+        .solve_ik_collision_free(Arm::Left, &IkTarget::full(at(beside)), &from, &right, &opts, 50)
         .unwrap_or_else(|e| panic!("{e}"))
         .joints;
     let mut out = vec![from, q];
     for k in 1..=n {
         let s = k as f64 / n as f64;
-        let p = [target[0], target[1], above[2] - 0.10 * s];
-        q = ik(robot, Arm::Left, &down(p), &q);
+        let p = [target[0], beside[1] - 0.07 * s, beside[2] - 0.07 * s];
+        q = ik(robot, Arm::Left, &at(p), &q);
         out.push(q);
     }
     out
@@ -113,7 +129,7 @@ pub fn grasp_plan(
     resolution: f64,
 ) -> Plan {
     let n = 4;
-    let qs = grasp_waypoints(robot, start.left, designed, n);
+    let qs = grasp_waypoints(robot, start.left, start.right, designed, n);
     let pre = Trajectory {
         motion: Motion::Joint,
         fine_tune_slot: Some(0),
@@ -128,7 +144,7 @@ pub fn grasp_plan(
         points: (1..qs.len()).map(|k| wp(0.25 * (k - 1) as f64, Arm::Left, point(robot, Arm::Left, qs[k]))).collect(),
     };
     let last = *qs.last().unwrap();
-    let lifted = ik(robot, Arm::Left, &down([designed[0], designed[1], designed[2] + 0.10]), &last);
+    let lifted = ik(robot, Arm::Left, &side([designed[0], designed[1] + 0.07, designed[2] + 0.10]), &last);
     let lift = Trajectory {
         motion: Motion::Cartesian,
         fine_tune_slot: None,
@@ -156,8 +172,13 @@ pub fn grasp_plan(
                 if c == [0.0; 3] || !envelope.contains(c) {
                     continue;
                 }
-                let shifted =
-                    grasp_waypoints(robot, start.left, [designed[0] + x, designed[1] + y, designed[2] + z], n);
+                let shifted = grasp_waypoints(
+                    robot,
+                    start.left,
+                    start.right,
+                    [designed[0] + x, designed[1] + y, designed[2] + z],
+                    n,
+                );
                 samples.push(EnvelopeSample { correction: c, joints: per_waypoint(&shifted) });
             }
         }
