@@ -111,19 +111,41 @@ fn usage_and_io_errors_exit_two() {
 
 #[test]
 fn require_complete_lists_the_missing_pairs() {
-    let o = drape(&["check", "--no-kinematics", "--require-complete", "--format", "json", "strategies"], &repo());
+    // The repository's library is complete: it passes. A copy without jeans/1 and jeans/3 fails
+    // and names them.
+    let o = drape(&["check", "--no-kinematics", "--require-complete", "strategies"], &repo());
+    assert_eq!(code(&o), 0, "{}", String::from_utf8_lossy(&o.stderr));
+    let dir = tempfile::tempdir().unwrap();
+    let lib = dir.path().join("lib");
+    copy_dir(&repo().join("strategies"), &lib);
+    for n in [1, 3] {
+        std::fs::remove_file(lib.join(format!("jeans/{n}.drape"))).unwrap();
+    }
+    let cell = std::fs::read_to_string(lib.join("workcell.ron")).unwrap();
+    let robot = repo().join("robot/baxter.ron");
+    std::fs::write(lib.join("workcell.ron"), cell.replace("../robot/baxter.ron", &robot.display().to_string())).unwrap();
+    let o = drape(&["check", "--no-kinematics", "--require-complete", "--format", "json", "lib"], dir.path());
     assert_eq!(code(&o), 1);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let d = &v["diagnostics"][0];
     assert_eq!(d["code"], "E0309");
     assert!(d["file"].is_null());
-    let have = drape_core::StrategyId::all()
-        .filter(|id| repo().join(format!("strategies/{}/{}.drape", id.shape, id.configuration)).exists())
-        .count();
-    assert!(have < 50, "the library is complete: this test needs a pair without a strategy");
     let message = d["message"].as_str().unwrap();
-    assert!(message.contains(&format!("{} of the 50 pairs: ", 50 - have)), "{message}");
+    assert!(message.contains("2 of the 50 pairs: "), "{message}");
     assert!(message.contains("jeans/1, jeans/3"), "{message}");
+}
+
+fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let target = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &target);
+        } else {
+            std::fs::copy(e.path(), target).unwrap();
+        }
+    }
 }
 
 /// Binary, truncated and otherwise hostile files give diagnostics and exit 1, never a panic (101).
