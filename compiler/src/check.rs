@@ -282,6 +282,9 @@ impl<'l> Db<'l> {
                 path: path.to_path_buf(),
                 message: format!("{} does not exist: give a .drape file or a folder of them", path.display()),
             }),
+            PathKind::Broken => {
+                self.io_problems.push(IoProblem { path: path.to_path_buf(), message: broken_link(path) })
+            }
             PathKind::File => {
                 let root = self.root_for_file(path);
                 if let Some(f) = self.load(path, root, None) {
@@ -337,6 +340,10 @@ impl<'l> Db<'l> {
             match self.loader.kind(&entry) {
                 PathKind::Dir => self.walk(&entry, out, depth + 1),
                 PathKind::File if entry.extension().is_some_and(|e| e == "drape") => out.push(entry),
+                // A strategy that silently drops out of the library is worse than an error.
+                PathKind::Broken if entry.extension().is_some_and(|e| e == "drape") => {
+                    self.io_problems.push(IoProblem { path: entry.clone(), message: broken_link(&entry) })
+                }
                 _ => {}
             }
         }
@@ -715,11 +722,13 @@ impl<'l> Db<'l> {
 
     /// Every file reachable from `file` through imports, `file` first.
     pub(crate) fn closure(&self, file: FileId) -> Vec<FileId> {
+        // A set beside the list: a chain of n modules costs O(n) here, not O(n^2).
         let mut seen = vec![file];
+        let mut known: HashSet<FileId> = HashSet::from([file]);
         let mut i = 0;
         while i < seen.len() {
             for (m, _) in &self.file(seen[i]).imports {
-                if !seen.contains(m) {
+                if known.insert(*m) {
                     seen.push(*m);
                 }
             }
@@ -923,6 +932,12 @@ impl<'l> Db<'l> {
     pub(crate) fn files_with_errors(&self) -> HashSet<FileId> {
         self.diagnostics.iter().filter(|d| d.is_error()).filter_map(|d| d.primary.as_ref().map(|l| l.file)).collect()
     }
+}
+
+/// The message for a symbolic link to nothing.
+fn broken_link(path: &Path) -> String {
+    let target = std::fs::read_link(path).map(|t| t.display().to_string()).unwrap_or_else(|_| "?".into());
+    format!("{} is a symbolic link to {target}, which does not exist: fix or remove the link", path.display())
 }
 
 /// `towel/3` from `.../towel/3.drape`.

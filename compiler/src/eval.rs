@@ -106,11 +106,36 @@ pub(crate) struct Memo {
     values: HashMap<DeclId, Option<Value>>,
     in_progress: HashSet<DeclId>,
     cycle_reported: HashSet<DeclId>,
+    /// `E0213` was reported for a chain of definitions (once per check).
+    depth_reported: bool,
+    /// The routines that are part of a cycle of `do` calls (computed once).
+    pub(crate) cyclic_routines: Option<HashSet<DeclId>>,
 }
 
 impl Memo {
     /// Marks `d` as being evaluated; `false` (and `E0210`, once) if it already is.
     pub(crate) fn enter(&mut self, db: &mut Db, d: DeclId, via: Option<(FileId, Span)>) -> bool {
+        if self.in_progress.len() >= crate::bounds::MAX_NESTING && !self.in_progress.contains(&d) {
+            // A chain this deep is generated, not written: stop (bounded stack and time).
+            if !self.depth_reported {
+                self.depth_reported = true;
+                let info = db.decl(d).clone();
+                db.report(
+                    Diagnostic::new(
+                        Code::NestingTooDeep,
+                        format!(
+                            "{} `{}` is reached through a chain of more than {} definitions",
+                            info.category.noun(),
+                            info.name,
+                            crate::bounds::MAX_NESTING
+                        ),
+                    )
+                    .with_primary(info.file, info.name_span, "this definition is too deep in the chain")
+                    .with_help("define values directly instead of each from the one before"),
+                );
+            }
+            return false;
+        }
         if self.in_progress.insert(d) {
             return true;
         }
@@ -290,7 +315,8 @@ fn eval_const(db: &mut Db, memo: &mut Memo, cx: Cx, c: &Node<ConstExpr>) -> Ev<V
                 )),
                 Some(u) => {
                     let (kind, conv) = unit_of(db, cx, u, None)?;
-                    Ok(Value::Scalar { kind: Some(kind), si: conv.to_si(n) })
+                    let si = bounded(db, cx, conv.to_si(n), kind, c.span)?;
+                    Ok(Value::Scalar { kind: Some(kind), si })
                 }
             }
         }
@@ -368,6 +394,39 @@ fn unit_of(db: &mut Db, cx: Cx, u: &Node<String>, expected: Option<Kind>) -> Ev<
     }
 }
 
+/// The largest magnitude a literal of `kind` may have, SI ([`crate::bounds`]).
+pub(crate) fn max_magnitude(kind: Kind) -> f64 {
+    match kind {
+        Kind::Length => crate::bounds::MAX_LENGTH,
+        Kind::Angle => crate::bounds::MAX_ANGLE,
+        Kind::Duration => crate::bounds::MAX_DURATION,
+        Kind::Speed => crate::bounds::MAX_SPEED,
+    }
+}
+
+/// `E0212` for a quantity larger than drape accepts (a `wait 1e308 s` would never end).
+fn bounded(db: &mut Db, cx: Cx, v: f64, kind: Kind, span: Span) -> Ev<f64> {
+    let max = max_magnitude(kind);
+    if v.abs() <= max {
+        return Ok(v);
+    }
+    Err(fail(
+        db,
+        cx,
+        Diagnostic::new(
+            Code::InvalidValue,
+            format!(
+                "{} of {} is more than drape accepts (at most {})",
+                kind.article(),
+                fmt_si(v, kind),
+                fmt_si(max, kind)
+            ),
+        )
+        .with_primary(cx.file, span, "too large")
+        .with_help(format!("give {} of at most {}", kind.article(), fmt_si(max, kind))),
+    ))
+}
+
 /// A scalar of `kind`, in SI.
 pub(crate) fn eval_scalar(db: &mut Db, memo: &mut Memo, cx: Cx, s: &Node<Scalar>, kind: Kind) -> Ev<f64> {
     match &s.node {
@@ -416,7 +475,7 @@ pub(crate) fn eval_scalar(db: &mut Db, memo: &mut Memo, cx: Cx, s: &Node<Scalar>
                             )),
                         ));
                     }
-                    Ok(conv.to_si(n))
+                    bounded(db, cx, conv.to_si(n), kind, s.span)
                 }
             }
         }
@@ -468,7 +527,7 @@ pub(crate) fn fmt_si(v: f64, kind: Kind) -> String {
         Kind::Duration => "s",
         Kind::Speed => "m/s",
     };
-    format!("{} {unit}", round3(v))
+    if v.is_finite() && v.abs() >= 1e6 { format!("{v:.3e} {unit}") } else { format!("{} {unit}", round3(v)) }
 }
 
 pub(crate) fn round3(v: f64) -> f64 {
@@ -521,7 +580,10 @@ fn eval_direction_tuple(db: &mut Db, cx: Cx, t: &Node<ast::Tuple>) -> Ev<Vec3> {
             }
         }
     }
-    unit(out).ok_or_else(|| {
+    // Scale first: `(1e308, 1e308, 0)` is a direction, not an overflow to "zero".
+    let m = out.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let scaled = if m > 0.0 { out.map(|x| x / m) } else { out };
+    unit(scaled).ok_or_else(|| {
         fail(
             db,
             cx,
@@ -882,11 +944,50 @@ pub(crate) fn finish_tune(db: &mut Db, cx: Cx, t: &TuneVal, span: Span) -> Ev<Fi
                 .with_help("add `search 5 cm` (only cloud points that close to the designed point count)"),
         ));
     };
-    Ok(FineTune {
-        search_radius: search,
-        max_correction: t.max.unwrap_or(Correction::Sphere { radius: search }),
-        offset: t.offset.unwrap_or([0.0; 3]),
-    })
+    let max_correction = t.max.unwrap_or(Correction::Sphere { radius: search });
+    let offset = t.offset.unwrap_or([0.0; 3]);
+    use crate::bounds::{MAX_ENVELOPE, MAX_OFFSET, MAX_SEARCH_RADIUS};
+    let reach = match max_correction {
+        Correction::Sphere { radius } => radius,
+        Correction::Box { half_extents } => half_extents.iter().fold(0.0, |m: f64, h| m.max(*h)),
+    };
+    let worst_offset = offset.iter().fold(0.0, |m: f64, x| m.max(x.abs()));
+    let problem = if search > MAX_SEARCH_RADIUS {
+        Some(format!(
+            "the search radius {} is larger than drape accepts ({})",
+            fmt_si(search, Kind::Length),
+            fmt_si(MAX_SEARCH_RADIUS, Kind::Length)
+        ))
+    } else if reach > MAX_ENVELOPE {
+        let what = if t.max.is_some() {
+            "the max correction"
+        } else {
+            "the max correction (the search radius, as no `max` is given)"
+        };
+        Some(format!(
+            "{what} {} is larger than the {} envelope drape verifies",
+            fmt_si(reach, Kind::Length),
+            fmt_si(MAX_ENVELOPE, Kind::Length)
+        ))
+    } else if worst_offset > MAX_OFFSET {
+        Some(format!(
+            "the offset {} is larger than drape accepts ({})",
+            fmt_si(worst_offset, Kind::Length),
+            fmt_si(MAX_OFFSET, Kind::Length)
+        ))
+    } else {
+        None
+    };
+    if let Some(message) = problem {
+        return Err(fail(
+            db,
+            cx,
+            Diagnostic::new(Code::InvalidValue, message)
+                .with_primary(cx.file, span, "this fine-tune")
+                .with_help("the thesis's rule is `search 30 cm max (30 cm, 30 cm, 30 cm)`; most grasps need a few cm"),
+        ));
+    }
+    Ok(FineTune { search_radius: search, max_correction, offset })
 }
 
 /// `W0301` when the max correction can never matter.
@@ -983,7 +1084,7 @@ pub(crate) fn check_file_decls(db: &mut Db, memo: &mut Memo, file: FileId) {
             DeclKind::Routine { body, .. } => {
                 crate::lower::check_routine(db, memo, file, &table, body);
                 if let Some(id) = id {
-                    crate::lower::routine_cycles(db, id);
+                    crate::lower::routine_cycles(db, memo, id);
                 }
             }
             DeclKind::Strategy { .. } => {}

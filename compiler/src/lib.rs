@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 mod backend;
+pub mod bounds;
 mod check;
 mod eval;
 pub mod geometry;
@@ -13,6 +14,7 @@ pub mod render;
 pub mod target;
 pub mod thesis_csv;
 pub mod units;
+pub mod verify;
 
 pub use backend::{
     BackendOptions, Compiled, Lowered, Stats, check_plan_fresh, compile, compile_report, lower_strategy, source_hash,
@@ -22,3 +24,4 @@ pub use loader::{FsLoader, Loader, MemoryLoader, PathKind};
 pub use lower::RELEASE_HEIGHT;
 pub use target::{Target, TargetError};
 pub use thesis_csv::export_csv;
+pub use verify::{FaultKind, PlanFault, PlanFaults, VerifiedPlan, verify};

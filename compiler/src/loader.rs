@@ -13,6 +13,8 @@ pub enum PathKind {
     Dir,
     /// Nothing (or something unreadable).
     Missing,
+    /// A symbolic link whose target does not exist.
+    Broken,
 }
 
 /// File access for [`check_with`](crate::check_with).
@@ -33,8 +35,10 @@ pub trait Loader {
 pub struct FsLoader;
 
 impl Loader for FsLoader {
+    /// Regular files only, at most [`drape_core::TEXT_INPUT_LIMIT`] bytes: a FIFO or
+    /// `/dev/zero` named `*.drape` is refused, not read forever.
     fn read(&self, path: &Path) -> io::Result<Vec<u8>> {
-        std::fs::read(path)
+        drape_core::read_input(path, drape_core::TEXT_INPUT_LIMIT)
     }
 
     fn kind(&self, path: &Path) -> PathKind {
@@ -42,6 +46,7 @@ impl Loader for FsLoader {
         match std::fs::metadata(path) {
             Ok(m) if m.is_dir() => PathKind::Dir,
             Ok(_) => PathKind::File,
+            Err(_) if std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_symlink()) => PathKind::Broken,
             Err(_) => PathKind::Missing,
         }
     }

@@ -1,7 +1,7 @@
 //! Gripper state and library rules: simulating a strategy's designed poses step by step, and
 //! building its checked IR.
 
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 
 use drape_core::{Arm, StrategyId};
 use drape_grammar::ast::{self, Arms, DeclKind, GraspClause, Item, Motion, SlideClause, Stmt, StretchAmount};
@@ -531,8 +531,20 @@ impl<'a, 'l> Lowerer<'a, 'l> {
                     // Checking a definition: the callee is checked where it is written.
                     return;
                 }
-                if self.routines.contains(&d) || self.calls.len() > 64 {
+                if self.routines.contains(&d) {
                     // A recursive routine (reported where it is defined).
+                    self.complete = false;
+                    return;
+                }
+                if self.calls.len() >= crate::bounds::MAX_NESTING {
+                    self.db.report(
+                        Diagnostic::new(
+                            Code::NestingTooDeep,
+                            format!("routine calls nest more than {} deep here", crate::bounds::MAX_NESTING),
+                        )
+                        .with_primary(file, s.span, "this `do` is too deep in a chain of routines")
+                        .with_help("flatten the chain: call the routines one after the other from fewer levels"),
+                    );
                     self.complete = false;
                     return;
                 }
@@ -754,7 +766,13 @@ pub(crate) fn check_routine(db: &mut Db, memo: &mut Memo, file: FileId, table: &
 }
 
 /// `E0210` when routine `id` can reach itself through `do` statements.
-pub(crate) fn routine_cycles(db: &mut Db, id: DeclId) {
+pub(crate) fn routine_cycles(db: &mut Db, memo: &mut Memo, id: DeclId) {
+    // Only a routine in a cycle needs the search below: one pass over the call graph finds them
+    // all, so a long chain of routines costs O(n), not O(n^2).
+    let cyclic = memo.cyclic_routines.get_or_insert_with(|| cyclic_routines(db));
+    if !cyclic.contains(&id) {
+        return;
+    }
     let mut stack = vec![(id, None::<(FileId, Span)>)];
     let mut seen = HashSet::new();
     while let Some((r, _)) = stack.pop() {
@@ -774,6 +792,73 @@ pub(crate) fn routine_cycles(db: &mut Db, id: DeclId) {
             }
         }
     }
+}
+
+/// The routines that lie on a cycle of `do` calls: the strongly connected components with more
+/// than one routine or a routine that calls itself (Tarjan's algorithm, iteratively).
+fn cyclic_routines(db: &Db) -> HashSet<DeclId> {
+    let routines: Vec<DeclId> =
+        (0..db.decls.len()).map(|i| DeclId(i as u32)).filter(|d| db.decl(*d).category == Category::Routine).collect();
+    let edges: HashMap<DeclId, Vec<DeclId>> =
+        routines.iter().map(|r| (*r, callees(db, *r).into_iter().map(|c| c.0).collect())).collect();
+    let mut index: HashMap<DeclId, usize> = HashMap::new();
+    let mut low: HashMap<DeclId, usize> = HashMap::new();
+    let mut on_stack: HashSet<DeclId> = HashSet::new();
+    let mut stack: Vec<DeclId> = Vec::new();
+    let mut out = HashSet::new();
+    let mut next = 0;
+    for &root in &routines {
+        if index.contains_key(&root) {
+            continue;
+        }
+        let mut work: Vec<(DeclId, usize)> = vec![(root, 0)];
+        index.insert(root, next);
+        low.insert(root, next);
+        next += 1;
+        stack.push(root);
+        on_stack.insert(root);
+        while let Some(&mut (v, ref mut e)) = work.last_mut() {
+            let succ = edges.get(&v).map_or(&[][..], Vec::as_slice);
+            if *e < succ.len() {
+                let w = succ[*e];
+                *e += 1;
+                if !index.contains_key(&w) {
+                    index.insert(w, next);
+                    low.insert(w, next);
+                    next += 1;
+                    stack.push(w);
+                    on_stack.insert(w);
+                    work.push((w, 0));
+                } else if on_stack.contains(&w) {
+                    let lw = index[&w];
+                    let lv = low.get_mut(&v).expect("visited");
+                    *lv = (*lv).min(lw);
+                }
+                continue;
+            }
+            work.pop();
+            if let Some(&(parent, _)) = work.last() {
+                let lv = low[&v];
+                let lp = low.get_mut(&parent).expect("visited");
+                *lp = (*lp).min(lv);
+            }
+            if low[&v] == index[&v] {
+                let mut component = Vec::new();
+                while let Some(w) = stack.pop() {
+                    on_stack.remove(&w);
+                    component.push(w);
+                    if w == v {
+                        break;
+                    }
+                }
+                let self_loop = edges.get(&v).is_some_and(|s| s.contains(&v));
+                if component.len() > 1 || self_loop {
+                    out.extend(component);
+                }
+            }
+        }
+    }
+    out
 }
 
 /// The routines a routine calls directly, with the `do` spans (names resolved silently).

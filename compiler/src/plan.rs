@@ -40,8 +40,12 @@ use std::path::{Path, PathBuf};
 use drape_core::{Arm, Pose, StrategyId};
 use serde::{Deserialize, Serialize};
 
-/// The plan schema version this build writes and reads.
-pub const PLAN_SCHEMA: u32 = 1;
+/// The plan schema version this build writes and reads (2: [`Header::digest`]).
+pub const PLAN_SCHEMA: u32 = 2;
+
+/// How deep a plan file's RON may nest (a compiled plan nests about 10 levels plus two per
+/// routine call; the front end allows [`crate::bounds::MAX_NESTING`] of those).
+pub const PLAN_RECURSION_LIMIT: usize = 256;
 
 /// File-name suffix of plan files.
 pub const PLAN_EXTENSION: &str = "plan.ron";
@@ -80,6 +84,12 @@ pub struct Header {
     pub timing: Timing,
     /// Total duration of all steps, seconds.
     pub duration: f64,
+    /// SHA-256 of the plan's canonical RON with this field empty ([`Plan::compute_digest`]),
+    /// written by the compiler ([`Plan::seal`]): any edit of the file shows. Not a signature:
+    /// whoever can recompute it can forge it, which is why the runtime also re-verifies the whole
+    /// plan ([`crate::verify`]).
+    #[serde(default)]
+    pub digest: String,
 }
 
 /// SHA-256 hex digests of a plan's inputs.
@@ -444,24 +454,42 @@ impl Plan {
         let corrupt = |message: String| PlanError::Corrupt { path: path.to_path_buf(), message };
         // Read the version first so that an older or newer schema is reported as such, not as
         // a parse error in some field that changed.
-        let version: SchemaOnly = ron::Options::default()
-            .without_recursion_limit()
+        let options = ron::Options::default().with_recursion_limit(PLAN_RECURSION_LIMIT);
+        let version: SchemaOnly = options
             .from_str::<ron::Value>(text)
             .map_err(|e| corrupt(e.to_string()))
             .and_then(|v| v.into_rust().map_err(|e: ron::Error| corrupt(e.to_string())))?;
         if version.schema != PLAN_SCHEMA {
             return Err(PlanError::Schema { path: path.to_path_buf(), found: version.schema, expected: PLAN_SCHEMA });
         }
-        let plan: Plan = ron::from_str(text).map_err(|e| corrupt(e.to_string()))?;
+        let plan: Plan = options.from_str(text).map_err(|e| corrupt(e.to_string()))?;
         plan.validate().map_err(corrupt)?;
         Ok(plan)
     }
 
-    /// Reads a plan file.
+    /// Reads a plan file (a regular file of at most [`drape_core::DATA_INPUT_LIMIT`] bytes).
     pub fn load(path: &Path) -> Result<Plan, PlanError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|source| PlanError::Io { path: path.to_path_buf(), source })?;
+        let text = drape_core::read_input_text(path, drape_core::DATA_INPUT_LIMIT)
+            .map_err(|source| PlanError::Io { path: path.to_path_buf(), source })?;
         Plan::from_ron(&text, path)
+    }
+
+    /// SHA-256 hex of the plan's canonical (compact) RON with [`Header::digest`] empty.
+    pub fn compute_digest(&self) -> String {
+        let mut body = self.clone();
+        body.header.digest = String::new();
+        let text = ron::to_string(&body).expect("plans contain only serialisable data");
+        drape_core::sha256_hex(text.as_bytes())
+    }
+
+    /// Writes [`Header::digest`] (the compiler does this for every plan it lowers).
+    pub fn seal(&mut self) {
+        self.header.digest = self.compute_digest();
+    }
+
+    /// Whether [`Header::digest`] matches the plan's content.
+    pub fn digest_matches(&self) -> bool {
+        !self.header.digest.is_empty() && self.header.digest == self.compute_digest()
     }
 
     /// Writes the plan atomically.
@@ -598,6 +626,7 @@ mod tests {
                 tool_offset: 0.1577,
                 timing: Timing { velocity_scale: 0.5, acceleration: 1.0, cartesian_speed: 0.1, gripper_time: 1.0 },
                 duration: 2.0,
+                digest: String::new(),
             },
             start: StartState {
                 holding: Arm::Right,

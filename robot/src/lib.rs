@@ -69,8 +69,8 @@ impl Robot {
 
     /// Reads a user's description file.
     pub fn load(path: &Path) -> Result<Robot, RobotError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|source| RobotError::Io { path: path.to_path_buf(), source })?;
+        let text = drape_core::read_input_text(path, drape_core::TEXT_INPUT_LIMIT)
+            .map_err(|source| RobotError::Io { path: path.to_path_buf(), source })?;
         Robot::from_ron(&text, path)
     }
 
@@ -104,16 +104,12 @@ impl Robot {
     }
 
     /// The robot a workcell names, with the workcell's tool offset. With the workcell file's path the description
-    /// is read relative to it (`strategies/workcell.ron` names `../robot/baxter.ron`); without one, or when that
-    /// file names the committed Baxter description that cannot be found (an installed binary), the built-in Baxter
-    /// is used.
+    /// is read relative to it (`strategies/workcell.ron` names `../robot/baxter.ron`), and a description that
+    /// cannot be read is an error (never silently the built-in Baxter: the plans would be checked against another
+    /// robot than the file names); without a path (the built-in workcell) the built-in Baxter is used.
     pub fn for_workcell(cell: &Workcell, workcell_path: Option<&Path>) -> Result<Robot, RobotError> {
         let robot = match workcell_path.and_then(|p| p.parent()) {
-            Some(dir) => {
-                let path = dir.join(&cell.robot.description);
-                let builtin = cell.robot.description.file_name() == Some(std::ffi::OsStr::new("baxter.ron"));
-                if !path.exists() && builtin { Robot::baxter() } else { Robot::load(&path)? }
-            }
+            Some(dir) => Robot::load(&dir.join(&cell.robot.description))?,
             None => Robot::baxter(),
         };
         robot.with_tool_offset(cell.robot.tool_offset).map_err(|message| RobotError::Invalid {

@@ -195,10 +195,10 @@ impl Workcell {
         Ok(cell)
     }
 
-    /// Reads a workcell file.
+    /// Reads a workcell file (a regular file of at most [`drape_core::TEXT_INPUT_LIMIT`] bytes).
     pub fn load(path: &Path) -> Result<Workcell, WorkcellError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|source| WorkcellError::Io { path: path.to_path_buf(), source })?;
+        let text = drape_core::read_input_text(path, drape_core::TEXT_INPUT_LIMIT)
+            .map_err(|source| WorkcellError::Io { path: path.to_path_buf(), source })?;
         Workcell::from_ron(&text, path)
     }
 
@@ -209,31 +209,102 @@ impl Workcell {
 
     fn validate(&self) -> Result<(), String> {
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-        let t = &self.table;
-        if !finite(&t.top_center) || !finite(&t.size) || t.size.iter().any(|s| *s <= 0.0) || t.thickness <= 0.0 {
-            return Err("table size and thickness must be positive and finite".into());
+        let list = |v: &[f64]| v.iter().map(|x| num(*x)).collect::<Vec<_>>().join(", ");
+        if self.name.len() > MAX_NAME {
+            return Err(format!("the name is {} bytes long, at most {MAX_NAME}", self.name.len()));
         }
-        if !(0.0..=0.3).contains(&self.robot.tool_offset) {
-            return Err(format!("tool_offset {} m is outside 0..0.3 m", self.robot.tool_offset));
+        let t = &self.table;
+        if !finite(&t.top_center) || t.top_center.iter().any(|x| x.abs() > MAX_EXTENT) {
+            return Err(format!(
+                "table top_center ({}) must be finite and within {MAX_EXTENT} m of the robot",
+                list(&t.top_center)
+            ));
+        }
+        if !t.size.iter().all(|s| s.is_finite() && *s > 0.0 && *s <= MAX_EXTENT) {
+            return Err(format!("table size ({}) must be positive, finite and at most {MAX_EXTENT} m", list(&t.size)));
+        }
+        if !(t.thickness.is_finite() && t.thickness > 0.0 && t.thickness <= MAX_EXTENT) {
+            return Err(format!(
+                "table thickness {} m must be positive, finite and at most {MAX_EXTENT} m",
+                num(t.thickness)
+            ));
+        }
+        if !(t.friction.is_finite() && (0.0..=10.0).contains(&t.friction)) {
+            return Err(format!("table friction {} must be a finite coefficient from 0 to 10", num(t.friction)));
+        }
+        if !(self.robot.tool_offset.is_finite() && (0.0..=0.3).contains(&self.robot.tool_offset)) {
+            return Err(format!("tool_offset {} m is outside 0..0.3 m", num(self.robot.tool_offset)));
+        }
+        if self.cameras.len() > MAX_CAMERAS {
+            return Err(format!("{} cameras, at most {MAX_CAMERAS}", self.cameras.len()));
         }
         for c in &self.cameras {
+            let name = short(&c.name);
             let k = &c.intrinsics;
-            if k.width == 0 || k.height == 0 || !(k.fx > 0.0 && k.fy > 0.0) {
-                return Err(format!("camera `{}`: intrinsics must be positive", c.name));
+            if k.width == 0 || k.height == 0 || k.width > MAX_IMAGE_SIDE || k.height > MAX_IMAGE_SIDE {
+                return Err(format!(
+                    "camera `{name}`: the image is {} x {} pixels; each side must be 1 to {MAX_IMAGE_SIDE}",
+                    k.width, k.height
+                ));
+            }
+            if !(k.fx.is_finite() && k.fy.is_finite() && k.fx > 0.0 && k.fy > 0.0) {
+                return Err(format!(
+                    "camera `{name}`: focal lengths fx {} and fy {} must be positive and finite",
+                    num(k.fx),
+                    num(k.fy)
+                ));
+            }
+            if !(k.cx.is_finite() && k.cy.is_finite()) {
+                return Err(format!(
+                    "camera `{name}`: the principal point ({}, {}) must be finite",
+                    num(k.cx),
+                    num(k.cy)
+                ));
+            }
+            for (what, v) in [("eye", &c.eye), ("target", &c.target), ("up", &c.up)] {
+                if !finite(v) || v.iter().any(|x| x.abs() > MAX_EXTENT) {
+                    return Err(format!(
+                        "camera `{name}`: {what} ({}) must be finite and within {MAX_EXTENT} m",
+                        list(v)
+                    ));
+                }
             }
             let view = Vector3::from(c.target) - Vector3::from(c.eye);
             if view.norm() < 1e-6 || view.normalize().cross(&Vector3::from(c.up)).norm() < 1e-6 {
                 return Err(format!(
-                    "camera `{}`: target must differ from eye and the view must not be parallel to up",
-                    c.name
+                    "camera `{name}`: target must differ from eye and the view must not be parallel to up"
                 ));
             }
-            if !(c.depth_range[0] >= 0.0 && c.depth_range[1] > c.depth_range[0]) {
-                return Err(format!("camera `{}`: depth_range must be [min, max] with max > min >= 0", c.name));
+            let [lo, hi] = c.depth_range;
+            if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && hi > lo && hi <= MAX_EXTENT) {
+                return Err(format!(
+                    "camera `{name}`: depth_range must be [min, max] with max > min >= 0, finite, at most {MAX_EXTENT} m (found [{}, {}])",
+                    num(lo),
+                    num(hi)
+                ));
             }
         }
         Ok(())
     }
+}
+
+/// Largest coordinate, size or depth in a workcell, metres (Baxter's cell is a few metres across).
+const MAX_EXTENT: f64 = 100.0;
+/// Largest camera image side, pixels (the Xtion's is 640; a 20000 x 20000 image is 3 GB of depth).
+pub const MAX_IMAGE_SIDE: u32 = 4096;
+/// Most cameras in a workcell.
+const MAX_CAMERAS: usize = 16;
+/// Longest workcell or camera name, bytes.
+const MAX_NAME: usize = 256;
+
+/// A number for a message: scientific notation when large.
+fn num(x: f64) -> String {
+    if x.is_finite() && x.abs() >= 1e6 { format!("{x:.3e}") } else { format!("{x}") }
+}
+
+/// A name for a message, cut to 60 characters.
+fn short(s: &str) -> String {
+    if s.chars().count() <= 60 { s.to_string() } else { format!("{}...", s.chars().take(57).collect::<String>()) }
 }
 
 #[cfg(test)]
@@ -268,6 +339,31 @@ mod tests {
     fn bad_workcells_are_errors() {
         let bad = DEFAULT_WORKCELL_RON.replace("thickness: 0.04", "thickness: -1.0");
         assert!(matches!(Workcell::from_ron(&bad, Path::new("w.ron")), Err(WorkcellError::Invalid { .. })));
+        // NaN and infinity anywhere, and cameras too large to allocate.
+        for (from, to) in [
+            ("thickness: 0.04", "thickness: NaN"),
+            ("thickness: 0.04", "thickness: inf"),
+            ("friction: 0.5", "friction: NaN"),
+            ("width: 640", "width: 20000"),
+        ] {
+            assert!(DEFAULT_WORKCELL_RON.contains(from), "{from}");
+            let bad = DEFAULT_WORKCELL_RON.replacen(from, to, 1);
+            let e = Workcell::from_ron(&bad, Path::new("w.ron")).unwrap_err();
+            assert!(matches!(e, WorkcellError::Invalid { .. }), "{to}: {e}");
+        }
+        let cell = Workcell::default_lab();
+        let mut nan_eye = cell.clone();
+        nan_eye.cameras[0].eye[0] = f64::NAN;
+        assert!(nan_eye.validate().unwrap_err().contains("eye"));
+        let mut nan_cx = cell.clone();
+        nan_cx.cameras[0].intrinsics.cx = f64::INFINITY;
+        assert!(nan_cx.validate().unwrap_err().contains("principal point"));
+        let mut nan_f = cell;
+        nan_f.cameras[0].intrinsics.fx = f64::NAN;
+        assert!(nan_f.validate().unwrap_err().contains("focal"));
+        // A file nested 20,000 levels deep is a parse error, not a stack overflow.
+        let deep = format!("{}{}", "(".repeat(20_000), ")".repeat(20_000));
+        assert!(matches!(Workcell::from_ron(&deep, Path::new("w.ron")), Err(WorkcellError::Parse { .. })));
         assert!(matches!(Workcell::from_ron("(name: 1)", Path::new("w.ron")), Err(WorkcellError::Parse { .. })));
     }
 }

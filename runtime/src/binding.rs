@@ -111,6 +111,14 @@ pub enum Refusal {
         /// The pair.
         strategy: StrategyId,
     },
+    /// The library had a plan file for the pair but refused it (stale, tampered, unverified).
+    #[error("the plan for {strategy} was refused when the plans were loaded: {reason}; nothing moved")]
+    RefusedPlan {
+        /// The pair.
+        strategy: StrategyId,
+        /// Why the library refused it.
+        reason: String,
+    },
 }
 
 /// Binds the evidence to one plan of `library`, or refuses.
@@ -144,7 +152,10 @@ pub fn bind(
             gate: gates.min_configuration_probability,
         });
     }
-    let plan = library.get(id).ok_or(Refusal::MissingStrategy { strategy: id })?;
+    let plan = library.get(id).ok_or_else(|| match library.refusal(id) {
+        Some(reason) => Refusal::RefusedPlan { strategy: id, reason: reason.to_string() },
+        None => Refusal::MissingStrategy { strategy: id },
+    })?;
     let source = if shape.source == Source::Oracle || configuration.source == Source::Oracle {
         Source::Oracle
     } else {

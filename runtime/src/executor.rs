@@ -1,7 +1,9 @@
 //! The executor: steps through a plan on a [`RobotBackend`], checks what the robot did after
 //! every command, and on any failure holds position and stops.
 //!
-//! Safety is structural: the only thing the executor sends is an [`Approved`] trajectory, and an
+//! Safety is structural: the executor only runs a [`VerifiedPlan`] (a plan file re-verified
+//! whole against the robot and workcell before the first command; see
+//! [`drape_compiler::verify`]), the only thing it sends is an [`Approved`] trajectory, and an
 //! [`Approved`] can only be made here from a trajectory of the plan being run, from the
 //! fine-tune code's shift of a slot's trajectories inside its verified envelope, or as a hold at
 //! the last target sent. There is no way to hand the executor an arbitrary target.
@@ -13,6 +15,7 @@
 
 use std::collections::HashMap;
 
+use drape_compiler::VerifiedPlan;
 use drape_compiler::plan::{Action, GripperCommand, Motion, PerArm, Plan, Trajectory, Waypoint};
 use drape_core::Arm;
 use drape_robot::{CameraRole, Robot, Workcell};
@@ -155,6 +158,8 @@ fn max_error(a: &[f64; 7], b: &[f64; 7]) -> f64 {
 /// Runs `plan` on `backend`.
 pub struct Executor<'a> {
     plan: &'a Plan,
+    /// The robot description and workcell hashes the plan was verified against.
+    verified_for: (&'a str, &'a str),
     robot: &'a Robot,
     workcell: &'a Workcell,
     opts: ExecutorOptions,
@@ -168,10 +173,17 @@ pub struct Executor<'a> {
 }
 
 impl<'a> Executor<'a> {
-    /// An executor for `plan` (compiled for `robot` in `workcell`).
-    pub fn new(plan: &'a Plan, robot: &'a Robot, workcell: &'a Workcell, opts: ExecutorOptions) -> Executor<'a> {
+    /// An executor for `plan`, verified for `robot` in `workcell` (a run with another robot
+    /// description or workcell than the plan was verified against stops before any command).
+    pub fn new(
+        plan: &'a VerifiedPlan,
+        robot: &'a Robot,
+        workcell: &'a Workcell,
+        opts: ExecutorOptions,
+    ) -> Executor<'a> {
         Executor {
-            plan,
+            verified_for: plan.verified_for(),
+            plan: plan.plan(),
             robot,
             workcell,
             opts,
@@ -219,6 +231,13 @@ impl<'a> Executor<'a> {
         trace: &mut TraceWriter,
         at_step: &mut Option<usize>,
     ) -> Result<(), Stop> {
+        let robot_hash = drape_core::sha256_hex(self.robot.description().to_ron().as_bytes());
+        let workcell_hash = drape_compiler::target::workcell_hash(self.workcell);
+        if (robot_hash.as_str(), workcell_hash.as_str()) != self.verified_for {
+            return Err(Stop::Fail(
+                "the plan was verified against another robot description or workcell than this run uses; verify it against this one (load it into the library for this target)".into(),
+            ));
+        }
         let state = backend.state()?;
         self.observe(&state);
         for arm in Arm::BOTH {

@@ -1,15 +1,23 @@
 //! The strategy library: the compiled plans a run may choose from, indexed by [`StrategyId`].
 //!
-//! Plans are checked against the robot description and workcell in use ([`Fingerprint`]) when
-//! they enter the library: a stale plan is refused and reported, never kept. Which of the 50
-//! (shape, configuration) pairs have no plan is part of the load report.
+//! A plan file is untrusted input. Every plan that enters the library is verified against the
+//! robot description and workcell in use ([`drape_compiler::verify`]: digest, hashes, limits,
+//! rates, continuity, collisions, envelopes, label) before it is kept, so the library only ever
+//! holds [`VerifiedPlan`]s, the only kind the executor runs. A refused plan is reported with
+//! why, never kept; which of the 50 (shape, configuration) pairs have no plan, and which had one
+//! that was refused, is part of the load report.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use drape_compiler::plan::{PLAN_EXTENSION, Plan};
+use drape_compiler::{BackendOptions, Target, VerifiedPlan};
 use drape_core::StrategyId;
 use serde::{Deserialize, Serialize};
+
+/// File-name suffix `drape compile` gives a plan it could not replace because its strategy no
+/// longer compiles (`towel-3.plan.ron.stale`).
+pub const STALE_SUFFIX: &str = "stale";
 
 /// Hashes of what plans must have been compiled against (SHA-256 hex, as in
 /// [`drape_compiler::plan::Hashes`]).
@@ -23,7 +31,7 @@ pub struct Fingerprint {
 
 impl Fingerprint {
     /// What `target` stamps on the plans it compiles.
-    pub fn of(target: &drape_compiler::Target) -> Fingerprint {
+    pub fn of(target: &Target) -> Fingerprint {
         Fingerprint { robot: target.robot_hash.clone(), workcell: target.workcell_hash.clone() }
     }
 }
@@ -35,6 +43,12 @@ pub struct Rejected {
     pub path: PathBuf,
     /// Why, with what to do.
     pub reason: String,
+    /// The strategy it was for, when known (from the plan or its file name).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub strategy: Option<StrategyId>,
+    /// The diagnostic code of the refusal (`E0503`..`E0505`), when it has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub code: Option<String>,
 }
 
 /// What loading found.
@@ -42,7 +56,7 @@ pub struct Rejected {
 pub struct LoadReport {
     /// Strategies taken in.
     pub loaded: Vec<StrategyId>,
-    /// Plans refused (stale, corrupt, duplicate).
+    /// Plans refused (stale, corrupt, tampered, unverified, duplicate).
     pub rejected: Vec<Rejected>,
     /// Pairs with no plan.
     pub missing: Vec<StrategyId>,
@@ -80,88 +94,172 @@ pub enum LibraryError {
 /// The plans of a run, by strategy.
 #[derive(Debug, Clone, Default)]
 pub struct Library {
-    plans: BTreeMap<StrategyId, Plan>,
+    plans: BTreeMap<StrategyId, VerifiedPlan>,
+    refused: BTreeMap<StrategyId, String>,
     fingerprint: Option<Fingerprint>,
 }
 
+/// `towel/3` from `towel-3.plan.ron` (or `towel-3.plan.ron.stale`).
+pub fn id_from_file_name(path: &Path) -> Option<StrategyId> {
+    let name = path.file_name()?.to_str()?;
+    let stem = name.strip_suffix(&format!(".{STALE_SUFFIX}")).unwrap_or(name);
+    let stem = stem.strip_suffix(&format!(".{PLAN_EXTENSION}"))?;
+    let (shape, n) = stem.rsplit_once('-')?;
+    Some(StrategyId { shape: shape.parse().ok()?, configuration: n.parse().ok()? })
+}
+
 impl Library {
-    /// Takes `plans` (e.g. compiled in-process), refusing stale ones and duplicates.
-    pub fn from_plans(
+    /// Takes `plans` (e.g. compiled in-process), verifying each against `target` with the back
+    /// end's default settings; refuses stale, tampered or unverifiable plans and duplicates.
+    pub fn from_plans(plans: impl IntoIterator<Item = (PathBuf, Plan)>, target: &Target) -> (Library, LoadReport) {
+        Library::from_plans_with(plans, target, &BackendOptions::default())
+    }
+
+    /// [`Library::from_plans`] with other back-end settings (the tolerances a plan is verified with).
+    pub fn from_plans_with(
         plans: impl IntoIterator<Item = (PathBuf, Plan)>,
-        fingerprint: &Fingerprint,
+        target: &Target,
+        opts: &BackendOptions,
     ) -> (Library, LoadReport) {
-        let mut lib = Library { plans: BTreeMap::new(), fingerprint: Some(fingerprint.clone()) };
+        let mut lib =
+            Library { plans: BTreeMap::new(), refused: BTreeMap::new(), fingerprint: Some(Fingerprint::of(target)) };
         let mut report = LoadReport::default();
         for (path, plan) in plans {
-            if let Err(stale) = plan.check_fresh(None, &fingerprint.robot, &fingerprint.workcell) {
-                report.rejected.push(Rejected { path, reason: stale.to_string() });
-                continue;
-            }
             let id = plan.header.strategy;
+            let verified = match drape_compiler::verify(plan, target, opts) {
+                Ok(v) => v,
+                Err(faults) => {
+                    lib.refuse(&mut report, path, Some(id), Some(faults.code().id()), faults.to_string());
+                    continue;
+                }
+            };
             if lib.plans.contains_key(&id) {
-                report
-                    .rejected
-                    .push(Rejected { path, reason: format!("a second plan for {id}; keep one file per strategy") });
+                report.rejected.push(Rejected {
+                    path,
+                    reason: format!("a second plan for {id}; keep one file per strategy"),
+                    strategy: Some(id),
+                    code: None,
+                });
                 continue;
             }
             report.loaded.push(id);
-            lib.plans.insert(id, plan);
+            lib.refused.remove(&id);
+            lib.plans.insert(id, verified);
         }
         report.missing = lib.missing();
         (lib, report)
     }
 
+    fn refuse(
+        &mut self,
+        report: &mut LoadReport,
+        path: PathBuf,
+        id: Option<StrategyId>,
+        code: Option<&str>,
+        reason: String,
+    ) {
+        if let Some(id) = id
+            && !self.plans.contains_key(&id)
+        {
+            self.refused.entry(id).or_insert_with(|| reason.clone());
+        }
+        report.rejected.push(Rejected { path, reason, strategy: id, code: code.map(str::to_string) });
+    }
+
     /// Compiles the strategies under `paths` in-process against `target` (the front end and the
-    /// kinematic back end); strategies with errors have no plan and are reported as rejected
-    /// with their first error.
-    pub fn compile(paths: &[PathBuf], target: &drape_compiler::Target) -> (Library, LoadReport) {
+    /// kinematic back end), then verifies the plans as any others; strategies with errors have no
+    /// plan and are reported as rejected with their first error.
+    pub fn compile(paths: &[PathBuf], target: &Target) -> (Library, LoadReport) {
         let compiled = drape_compiler::compile(paths, &drape_compiler::Options::default(), target);
         let plans: Vec<(PathBuf, Plan)> = compiled.plans.into_iter().map(|p| (p.header.source.clone(), p)).collect();
-        let (lib, mut report) = Library::from_plans(plans, &Fingerprint::of(target));
+        let (mut lib, mut report) = Library::from_plans(plans, target);
         for s in &compiled.report.strategies {
-            if lib.get(s.id).is_none() {
-                report.rejected.push(Rejected {
-                    path: compiled
-                        .report
-                        .sources
-                        .get(s.source.file)
-                        .map(|f| f.path().to_path_buf())
-                        .unwrap_or_default(),
-                    reason: format!("{} does not compile (run `drape check` on it)", s.id),
-                });
+            if lib.get(s.id).is_none() && !report.rejected.iter().any(|r| r.strategy == Some(s.id)) {
+                let path =
+                    compiled.report.sources.get(s.source.file).map(|f| f.path().to_path_buf()).unwrap_or_default();
+                let reason = format!("{} does not compile (run `drape check` on it)", s.id);
+                lib.refuse(&mut report, path, Some(s.id), None, reason);
             }
         }
         (lib, report)
     }
 
-    /// Loads every `*.plan.ron` in `dir` (not recursive).
-    pub fn load_dir(dir: &Path, fingerprint: &Fingerprint) -> Result<(Library, LoadReport), LibraryError> {
+    /// Loads every `*.plan.ron` in `dir` (not recursive), verifying each against `target`. A plan
+    /// whose strategy source is at hand (its `header.source` exists) must also match it: one whose
+    /// source changed since it was compiled is stale. `*.plan.ron.stale` files (left by a
+    /// `drape compile` that failed) and entries that are not regular files are reported.
+    pub fn load_dir(dir: &Path, target: &Target) -> Result<(Library, LoadReport), LibraryError> {
         let io = |source| LibraryError::Io { path: dir.to_path_buf(), source };
         let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
             .map_err(io)?
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| {
-                p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.ends_with(&format!(".{PLAN_EXTENSION}")))
+                p.file_name().and_then(|n| n.to_str()).is_some_and(|n| {
+                    n.ends_with(&format!(".{PLAN_EXTENSION}"))
+                        || n.ends_with(&format!(".{PLAN_EXTENSION}.{STALE_SUFFIX}"))
+                })
             })
             .collect();
         files.sort();
-        let mut good = Vec::new();
-        let mut bad = Vec::new();
-        for path in files {
-            match Plan::load(&path) {
-                Ok(plan) => good.push((path, plan)),
-                Err(e) => bad.push(Rejected { path, reason: e.to_string() }),
-            }
-        }
-        let (lib, mut report) = Library::from_plans(good, fingerprint);
-        bad.extend(report.rejected);
-        report.rejected = bad;
-        Ok((lib, report))
+        Ok(Library::load_files(files, target))
     }
 
-    /// The plan for `id`.
-    pub fn get(&self, id: StrategyId) -> Option<&Plan> {
+    /// Loads the given plan files as [`Library::load_dir`] does (`drape run --plans FILE`).
+    pub fn load_files(files: Vec<PathBuf>, target: &Target) -> (Library, LoadReport) {
+        let mut good = Vec::new();
+        let mut bad = Vec::new();
+        let mut stale_marks = Vec::new();
+        for path in files {
+            let by_name = id_from_file_name(&path);
+            if path.extension().is_some_and(|e| e == STALE_SUFFIX) {
+                stale_marks.push((path, by_name));
+                continue;
+            }
+            let plan = match Plan::load(&path) {
+                Ok(plan) => plan,
+                Err(e) => {
+                    bad.push((path, by_name, None, e.to_string()));
+                    continue;
+                }
+            };
+            let id = plan.header.strategy;
+            if plan.header.source.is_file()
+                && let Err(stale) = drape_compiler::check_plan_fresh(&plan, target)
+            {
+                bad.push((path, Some(id), Some("E0505"), stale.to_string()));
+                continue;
+            }
+            good.push((path, plan));
+        }
+        let (mut lib, mut report) = Library::from_plans(good, target);
+        let verified = std::mem::take(&mut report.rejected);
+        for (path, id, code, reason) in bad {
+            lib.refuse(&mut report, path, id, code, reason);
+        }
+        report.rejected.extend(verified);
+        for (path, id) in stale_marks {
+            if id.is_some_and(|id| lib.get(id).is_some()) {
+                continue;
+            }
+            let what = id.map_or("its strategy".to_string(), |id| id.to_string());
+            let reason = format!(
+                "E0505: the plan for {what} is stale: the last `drape compile` of its strategy failed, so its old plan was set aside as {}; fix the strategy's errors and recompile",
+                path.file_name().unwrap_or_default().to_string_lossy()
+            );
+            lib.refuse(&mut report, path, id, Some("E0505"), reason);
+        }
+        report.missing = lib.missing();
+        (lib, report)
+    }
+
+    /// The verified plan for `id`.
+    pub fn get(&self, id: StrategyId) -> Option<&VerifiedPlan> {
         self.plans.get(&id)
+    }
+
+    /// Why the library refused a plan for `id`, if it had one and refused it.
+    pub fn refusal(&self, id: StrategyId) -> Option<&str> {
+        if self.plans.contains_key(&id) { None } else { self.refused.get(&id).map(String::as_str) }
     }
 
     /// The strategies present.
@@ -187,5 +285,21 @@ impl Library {
     /// What the plans were checked against.
     pub fn fingerprint(&self) -> Option<&Fingerprint> {
         self.fingerprint.as_ref()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ids_from_file_names() {
+        assert_eq!(id_from_file_name(Path::new("p/towel-3.plan.ron")).map(|i| i.to_string()), Some("towel/3".into()));
+        assert_eq!(
+            id_from_file_name(Path::new("tshirt-10.plan.ron.stale")).map(|i| i.to_string()),
+            Some("tshirt/10".into())
+        );
+        assert_eq!(id_from_file_name(Path::new("towel-11.plan.ron")), None);
+        assert_eq!(id_from_file_name(Path::new("notes.txt")), None);
     }
 }

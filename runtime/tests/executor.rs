@@ -107,7 +107,7 @@ fn sheet(bottom: [f64; 3]) -> Vec<[f64; 3]> {
     out
 }
 
-const DESIGNED: [f64; 3] = [0.60, 0.10, -0.05];
+const DESIGNED: [f64; 3] = [0.60, 0.15, -0.10];
 
 fn setup(envelope: Envelope, offset: [f64; 3]) -> (Robot, Workcell, Plan) {
     let (robot, cell) = support::robot_cell();
@@ -121,7 +121,8 @@ fn run(plan: &Plan, robot: &Robot, cell: &Workcell, mock: &mut Mock) -> (Executi
     let path = dir.path().join("t.jsonl");
     let mut trace = TraceWriter::create(&path).unwrap();
     let opts = ExecutorOptions::default();
-    let exec = Executor::new(plan, robot, cell, opts).run(mock, &mut trace);
+    let verified = support::verified(plan.clone());
+    let exec = Executor::new(&verified, robot, cell, opts).run(mock, &mut trace);
     let records = read_trace(&path).unwrap().lines.into_iter().map(|l| l.record).collect();
     (exec, records)
 }
@@ -257,7 +258,7 @@ fn models_configuration(spread: &[(StrategyId, f64)]) -> ConfigurationEvidence {
 #[test]
 fn gates_refuse_unknown_shapes_low_confidence_and_missing_strategies() {
     let (_, _, plan) = setup(Envelope::Sphere { radius: 0.02 }, [0.0; 3]);
-    let (lib, report) = Library::from_plans([("p".into(), plan.clone())], &support::fingerprint());
+    let (lib, report) = Library::from_plans([("p".into(), plan.clone())], &support::target());
     assert_eq!(report.loaded, [towel3()]);
     assert_eq!(report.missing.len(), 49);
     let gates = Gates::default();
@@ -318,12 +319,13 @@ fn stale_and_corrupt_plans_are_refused_by_the_library() {
     let dir = tempfile::tempdir().unwrap();
     plan.save(&dir.path().join("towel-3.plan.ron")).unwrap();
     std::fs::write(dir.path().join("towel-4.plan.ron"), "(schema: 1, header: (").unwrap();
-    let (lib, report) = Library::load_dir(dir.path(), &support::fingerprint()).unwrap();
+    let (lib, report) = Library::load_dir(dir.path(), &support::target()).unwrap();
     assert_eq!(lib.len(), 1);
     assert_eq!(report.rejected.len(), 1);
     assert!(report.rejected[0].reason.contains("corrupt"), "{report}");
-    let other = drape_runtime::Fingerprint { robot: "another robot".into(), ..support::fingerprint() };
+    let mut other = support::target();
+    other.robot_hash = "another robot".into();
     let (lib, report) = Library::load_dir(dir.path(), &other).unwrap();
     assert!(lib.is_empty());
-    assert!(report.to_string().contains("stale: the robot description changed"), "{report}");
+    assert!(report.to_string().contains("E0505") && report.to_string().contains("robot description"), "{report}");
 }

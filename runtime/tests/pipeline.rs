@@ -53,12 +53,12 @@ fn an_undecided_shape_after_the_lift_moves_nothing() {
     let plan = support::grasp_plan(
         &robot,
         start,
-        [0.6, 0.1, -0.05],
+        [0.6, 0.15, -0.10],
         support::Envelope::Sphere { radius: 0.02 },
         [0.0; 3],
         0.02,
     );
-    let (lib, _) = Library::from_plans([("p".into(), plan)], &support::fingerprint());
+    let (lib, _) = Library::from_plans([("p".into(), plan)], &support::target());
     let scene = SimScene {
         shape: Shape::Towel,
         instance: 1,

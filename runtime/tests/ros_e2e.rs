@@ -62,7 +62,10 @@ fn run_on_fake(
     let mut trace = TraceWriter::create(&path).unwrap();
     let opts = ExecutorOptions { fine_tune_mode: FineTuneMode::Designed, ..ExecutorOptions::default() };
     let t0 = Instant::now();
-    let exec = Executor::new(&plan, &target.robot, &target.workcell, opts).run(&mut baxter, &mut trace);
+    // Only verified plans run: the compiled plan passes the runtime's load-time verification.
+    let verified = drape_compiler::verify(plan.clone(), &target, &drape_compiler::BackendOptions::default())
+        .unwrap_or_else(|f| panic!("{}", f.details()));
+    let exec = Executor::new(&verified, &target.robot, &target.workcell, opts).run(&mut baxter, &mut trace);
     let wall = t0.elapsed().as_secs_f64();
     let records = read_trace(&path).unwrap().lines.into_iter().map(|l| l.record).collect();
     std::thread::sleep(std::time::Duration::from_millis(300));

@@ -64,19 +64,32 @@ fn the_depth_frame_back_projects_onto_the_simulated_cloth() {
 fn a_fine_tuned_grasp_catches_the_cloth_and_releases_the_other_gripper() {
     let (mut b, robot, cell, start) = backend(1);
     let lowest = b.world().lowest_vertex().1;
-    // Designed 4 cm off the real lowest point, as a strategy's estimate would be.
-    let designed = [lowest[0] + 0.02, lowest[1] + 0.03, lowest[2] - 0.02];
-    let plan = support::grasp_plan(&robot, start, designed, Envelope::Sphere { radius: 0.06 }, [0.0, 0.0, 0.01], 0.02);
+    // Designed a few cm off the cloth near its lowest point, as a strategy's estimate would be
+    // (8 cm above the lowest vertex, where the arm reaches it from the side).
+    let designed = [lowest[0] - 0.04, lowest[1] + 0.03, lowest[2] + 0.08];
+    // From the side, as the library's strategies grasp a hanging garment (from above, the left
+    // forearm would hit the right gripper: the load-time verification refuses that plan).
+    let plan = support::grasp_plan_from(
+        &robot,
+        start,
+        designed,
+        Envelope::Sphere { radius: 0.06 },
+        [0.0, 0.0, 0.01],
+        0.02,
+        &support::Approach::from_the_left(),
+    );
     let dir = tempfile::tempdir().unwrap();
     let mut trace = TraceWriter::create(&dir.path().join("t.jsonl")).unwrap();
-    let exec = Executor::new(&plan, &robot, &cell, ExecutorOptions::default()).run(&mut b, &mut trace);
+    let verified = support::verified(plan.clone());
+    let exec = Executor::new(&verified, &robot, &cell, ExecutorOptions::default()).run(&mut b, &mut trace);
     assert_eq!(exec.outcome, Outcome::Completed, "{exec:?}");
     let c = &exec.corrections[0];
     let moved = (0..3).map(|i| c.correction[i].powi(2)).sum::<f64>().sqrt();
     assert!(moved > 0.01, "{c:?}");
-    // The left gripper holds cloth, the right let go: the garment now hangs from the left.
-    assert!(!b.world().held(Arm::Left).is_empty());
+    // The left gripper caught cloth (the sim backend verifies every grasp: a close on nothing
+    // aborts), the right let go; the plan ends by releasing the left too.
     assert!(b.world().held(Arm::Right).is_empty());
+    assert!(b.world().held(Arm::Left).is_empty());
     assert!(exec.robot_time > 4.0, "{exec:?}");
 }
 
@@ -90,7 +103,8 @@ fn a_grasp_beside_the_cloth_catches_nothing_and_the_run_stops_holding() {
     let plan = support::grasp_plan(&robot, start, designed, Envelope::Sphere { radius: 0.02 }, [0.0; 3], 0.02);
     let dir = tempfile::tempdir().unwrap();
     let mut trace = TraceWriter::create(&dir.path().join("t.jsonl")).unwrap();
-    let exec = Executor::new(&plan, &robot, &cell, ExecutorOptions::default()).run(&mut b, &mut trace);
+    let verified = support::verified(plan.clone());
+    let exec = Executor::new(&verified, &robot, &cell, ExecutorOptions::default()).run(&mut b, &mut trace);
     let Outcome::Aborted { step: Some(0), reason } = &exec.outcome else { panic!("{exec:?}") };
     assert!(reason.contains("no garment point within") || reason.contains("outside the verified envelope"), "{reason}");
     assert_eq!(exec.trajectories_sent, 0);

@@ -8,7 +8,7 @@ use drape_core::{Configuration, Shape};
 use drape_runtime::perception::Source;
 use drape_runtime::run::{Oracle, Perceiver, RunOptions, RunResult, run_sim};
 use drape_runtime::sim::SimScene;
-use drape_runtime::{Fingerprint, Gates, Library, LoadReport, TraceWriter};
+use drape_runtime::{Gates, Library, LoadReport, TraceWriter};
 
 use super::{Exit, Format};
 
@@ -225,12 +225,13 @@ pub(super) fn default_strategies() -> Option<PathBuf> {
 
 fn library(args: &RunArgs, target: &Target) -> Result<(Library, LoadReport, String), Exit> {
     if let Some(dir) = &args.plans {
-        if dir.is_file() {
-            let plan = drape_compiler::plan::Plan::load(dir).map_err(usage)?;
-            let (lib, report) = Library::from_plans([(dir.clone(), plan)], &Fingerprint::of(target));
+        if !dir.is_dir() {
+            // One plan file: unreadable or corrupt is a usage error, unverified is a refusal.
+            drape_compiler::plan::Plan::load(dir).map_err(usage)?;
+            let (lib, report) = Library::load_files(vec![dir.clone()], target);
             return Ok((lib, report, format!("plan {}", dir.display())));
         }
-        let (lib, report) = Library::load_dir(dir, &Fingerprint::of(target)).map_err(usage)?;
+        let (lib, report) = Library::load_dir(dir, target).map_err(usage)?;
         return Ok((lib, report, format!("plans from {}", dir.display())));
     }
     let dir = args.strategies.clone().or_else(default_strategies).ok_or_else(|| {

@@ -21,7 +21,7 @@
 //!
 //! Strategies are lowered in parallel (rayon); one strategy's diagnostics never depend on another.
 
-mod envelope;
+pub(crate) mod envelope;
 mod timing;
 
 use std::collections::HashSet;
@@ -890,8 +890,12 @@ impl<'a> Lowerer<'a> {
                 gripper_time: self.opts.gripper_time,
             },
             duration: time,
+            digest: String::new(),
         };
-        Plan { schema: plan::PLAN_SCHEMA, header, start, steps, fine_tune_slots: std::mem::take(&mut self.slots) }
+        let mut plan =
+            Plan { schema: plan::PLAN_SCHEMA, header, start, steps, fine_tune_slots: std::mem::take(&mut self.slots) };
+        plan.seal();
+        plan
     }
 
     fn step(&mut self, index: usize, step: &ir::Step) -> (plan::StepKind, Vec<plan::Action>) {

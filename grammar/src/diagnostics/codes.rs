@@ -295,10 +295,23 @@ codes! {
     InvalidValue = ("E0212", "invalid-value", Error) {
         summary: "a value is outside its allowed range",
         what: "A quantity that must be positive is zero or negative (a search radius, a speed, a \
-               distance, a separation), a duration is negative, or a direction or quaternion is zero.",
-        why: "Such a value has no physical meaning (a zero direction points nowhere).",
+               distance, a separation), a duration is negative, a direction or quaternion is zero, \
+               or a value is larger than drape accepts: a duration over 1 h, a length over 10 m, a \
+               speed over 1 m/s, a fine-tune search radius over 50 cm, an envelope over 30 cm.",
+        why: "Such a value has no physical meaning (a zero direction points nowhere), or is a typo \
+              that would make the robot wait forever or aim beyond its reach.",
         example: "tune snap = search 0 cm",
         fix: "Give a value in the range the message states.",
+    },
+    /// Definitions, routine calls or module imports chained too deep.
+    NestingTooDeep = ("E0213", "nesting-too-deep", Error) {
+        summary: "definitions, routines or imports are chained too deep",
+        what: "A pose is defined from a pose defined from a pose ... more than 64 deep, a routine calls \
+               routines more than 64 deep, or a module imports modules more than 64 deep.",
+        why: "No strategy needs such chains; drape stops following them rather than use unbounded \
+              time and memory (a generated file is the usual cause).",
+        example: "pose p1 = (50 cm, 0, 0)\npose p2 = p1 + (1 mm, 0, 0)\n...\npose p70 = p69 + (1 mm, 0, 0)",
+        fix: "Define the value directly, or flatten the chain of routines or modules.",
     },
     /// An import that is never used.
     UnusedImport = ("W0201", "unused-import", Warning) {
@@ -569,6 +582,39 @@ codes! {
         why: "Guessing a gripper command could drop the garment or miss a grasp.",
         example: "...,left,w_r_open",
         fix: "Write the command in the authors' code: `w_r_o` opens the right gripper.",
+    },
+    /// A plan file that fails verification on load.
+    PlanUnverified = ("E0503", "plan-unverified", Error) {
+        summary: "a plan file breaks what the compiler guarantees; it is refused before anything moves",
+        what: "Before the first command, the runtime re-verifies the whole plan against the robot \
+               description and workcell in use: joint limits, forward kinematics of every waypoint, \
+               joint velocities and accelerations, continuity between motions, collisions and gripper \
+               clearance at and between waypoints, header values, the fine-tune envelopes and their \
+               verified samples, and the label against its source. This plan breaks one of them.",
+        why: "A plan is data on disk: edited, truncated, relabelled or made by another tool, it could \
+              drive Baxter outside what was checked.",
+        example: "// towel-3.plan.ron, edited:\njoints: (-0.31, -3.0, 1.2, 1.9, -0.6, 1.0, 0.5),   // left_s1 beyond -2.147",
+        fix: "Recompile the strategy with `drape compile`; never edit plan files by hand.",
+    },
+    /// A plan file whose content digest does not match.
+    PlanTampered = ("E0504", "plan-tampered", Error) {
+        summary: "a plan file was changed after it was compiled (its digest does not match)",
+        what: "The compiler writes a SHA-256 digest of the plan's content into its header; the file's \
+               content no longer gives that digest, or there is none.",
+        why: "Any edit, even one that keeps the input hashes, makes the plan something the compiler \
+              did not write.",
+        example: "// towel-3.plan.ron: one joint value changed, `digest` left as it was",
+        fix: "Recompile the strategy with `drape compile`.",
+    },
+    /// A plan compiled against other inputs.
+    StalePlan = ("E0505", "stale-plan", Error) {
+        summary: "a plan was compiled from another strategy text, robot description or workcell",
+        what: "The plan's hashes of its strategy source, robot description or workcell differ from \
+               those in use now, or the last `drape compile` of its strategy failed and left it marked \
+               stale (`*.plan.ron.stale`).",
+        why: "A plan is only valid for exactly what it was compiled from.",
+        example: "drape run --plans plans/   # after editing strategies/towel/3.drape",
+        fix: "Recompile with `drape compile`, and fix the errors that stopped the last compile.",
     },
     /// A quaternion that is not unit length in a thesis CSV.
     NonUnitQuaternion = ("W0501", "non-unit-quaternion", Warning) {

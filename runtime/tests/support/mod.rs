@@ -1,4 +1,6 @@
-//! Hand-built plans for the runtime's tests: real Baxter IK and FK, one fine-tuned grasp.
+//! Hand-built plans for the runtime's tests: real Baxter IK and FK, one fine-tuned grasp. They are
+//! built to pass the runtime's load-time verification as a compiled plan would (timed within the
+//! limits, the compiler's envelope grid, ending released, sealed), and are returned verified.
 #![allow(dead_code)]
 
 pub use drape_compiler::plan::Envelope;
@@ -6,16 +8,25 @@ use drape_compiler::plan::{
     Action, ArmPoint, EnvelopeSample, FineTuneSlot, GripperCommand, Hashes, Header, Motion, PLAN_SCHEMA, PerArm, Plan,
     SourceSpan, StartState, Step, StepKind, Trajectory, VerifiedEnvelope, Waypoint,
 };
+use drape_compiler::{BackendOptions, Target, VerifiedPlan};
 use drape_core::{Arm, Configuration, Pose, Shape, StrategyId};
 use drape_robot::nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use drape_robot::{IkOptions, IkTarget, Robot, Workcell};
 use drape_runtime::Fingerprint;
 
-pub const ROBOT_HASH: &str = "robot-hash-of-the-tests";
-pub const WORKCELL_HASH: &str = "workcell-hash-of-the-tests";
+/// What the hand-built plans are compiled for: the built-in Baxter in the built-in lab (the same
+/// robot and workcell as [`robot_cell`]).
+pub fn target() -> Target {
+    Target::builtin()
+}
 
 pub fn fingerprint() -> Fingerprint {
-    Fingerprint { robot: ROBOT_HASH.into(), workcell: WORKCELL_HASH.into() }
+    Fingerprint::of(&target())
+}
+
+/// Verifies a hand-built plan as the library would.
+pub fn verified(plan: Plan) -> VerifiedPlan {
+    drape_compiler::verify(plan, &target(), &BackendOptions::default()).unwrap_or_else(|f| panic!("{}", f.details()))
 }
 
 pub fn robot_cell() -> (Robot, Workcell) {
@@ -35,6 +46,51 @@ pub fn ik(robot: &Robot, arm: Arm, pose: &Isometry3<f64>, seed: &[f64; 7]) -> [f
 
 fn point(robot: &Robot, arm: Arm, q: [f64; 7]) -> ArmPoint {
     ArmPoint { joints: q, pose: Pose::from_isometry(&robot.arm(arm).fk(&q)) }
+}
+
+/// A solved waypoint that records its designed position (as the compiler does), forward
+/// kinematics within the IK tolerance of it.
+fn at_designed(robot: &Robot, arm: Arm, q: [f64; 7], at: [f64; 3]) -> ArmPoint {
+    let mut p = point(robot, arm, q);
+    p.pose.position = at;
+    p
+}
+
+/// How the left gripper comes to a grasp: its orientation and the pre-grasp's offset from the
+/// grasp point.
+#[derive(Debug, Clone, Copy)]
+pub struct Approach {
+    pub orientation: UnitQuaternion<f64>,
+    pub from: [f64; 3],
+}
+
+impl Approach {
+    /// Pointing down, from 10 cm above.
+    pub fn above() -> Approach {
+        Approach { orientation: drape_sim::physics::hold_orientation(), from: [0.0, 0.0, 0.10] }
+    }
+
+    /// Pointing right (tool z along base -y), from 10 cm to the left: the forearm stays low, clear
+    /// of the holding gripper above (how the library's strategies grasp a hanging garment).
+    pub fn from_the_left() -> Approach {
+        let o = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
+        Approach { orientation: o, from: [0.0, 0.10, 0.0] }
+    }
+
+    fn pose(&self, p: [f64; 3]) -> Isometry3<f64> {
+        Isometry3::from_parts(Translation3::from(Vector3::from(p)), self.orientation)
+    }
+}
+
+/// The designed positions of [`grasp_waypoints`] (the first is where the arm starts: `None`).
+fn grasp_positions(target: [f64; 3], n: usize, approach: &Approach) -> Vec<Option<[f64; 3]>> {
+    let pre = std::array::from_fn(|i| target[i] + approach.from[i]);
+    let mut out = vec![None, Some(pre)];
+    for k in 1..=n {
+        let s = k as f64 / n as f64;
+        out.push(Some(std::array::from_fn(|i| pre[i] - approach.from[i] * s)));
+    }
+    out
 }
 
 fn wp(time: f64, arm: Arm, p: ArmPoint) -> Waypoint {
@@ -59,29 +115,54 @@ fn step(index: usize, kind: StepKind, label: &str, actions: Vec<Action>) -> Step
 /// Where each arm starts: the right holds the garment at the lift pose, the left waits beside
 /// the table.
 pub fn start_joints(robot: &Robot) -> PerArm<[f64; 7]> {
-    let right = ik(robot, Arm::Right, &down([0.55, 0.01, 0.40]), &robot.arm(Arm::Right).mid_range());
-    let left = ik(robot, Arm::Left, &down([0.60, 0.45, 0.10]), &robot.arm(Arm::Left).mid_range());
+    // Seeded from Baxter's untucked pose (as the compiler seeds start poses): elbows out, clear
+    // of the head.
+    let untucked_right = [0.08, -1.0, 1.19, 1.94, -0.67, 1.03, 0.5];
+    let untucked_left = [-0.08, -1.0, -1.19, 1.94, 0.67, 1.03, -0.5];
+    let right = ik(robot, Arm::Right, &down([0.55, 0.01, 0.40]), &untucked_right);
+    let left = ik(robot, Arm::Left, &down([0.60, 0.45, 0.10]), &untucked_left);
     PerArm { left, right }
 }
 
 /// The left arm's waypoints for a grasp at `target`: from `from` to 10 cm above, then straight
 /// down in `n` pieces (joints solved along the line, each seeded from the previous).
-fn grasp_waypoints(robot: &Robot, from: [f64; 7], target: [f64; 3], n: usize) -> Vec<[f64; 7]> {
-    let above = [target[0], target[1], target[2] + 0.10];
-    let mut q = ik(robot, Arm::Left, &down(above), &from);
-    let mut out = vec![from, q];
-    for k in 1..=n {
-        let s = k as f64 / n as f64;
-        let p = [target[0], target[1], above[2] - 0.10 * s];
-        q = ik(robot, Arm::Left, &down(p), &q);
+fn grasp_waypoints(robot: &Robot, from: [f64; 7], target: [f64; 3], n: usize, approach: &Approach) -> Vec<[f64; 7]> {
+    let mut q = from;
+    let mut out = vec![from];
+    for p in grasp_positions(target, n, approach).into_iter().flatten() {
+        q = ik(robot, Arm::Left, &approach.pose(p), &q);
         out.push(q);
     }
     out
 }
 
+/// Times a trajectory's waypoints within Baxter's limits at half speed and 1 rad/s^2, stopping at
+/// every waypoint (the plan's header says `velocity_scale: 0.5, acceleration: 1.0`).
+fn retime(robot: &Robot, t: &mut Trajectory) {
+    let arms = t.arms();
+    let mut time = 0.0;
+    let mut prev: Option<Waypoint> = None;
+    for w in t.points.iter_mut() {
+        if let Some(p) = &prev {
+            let mut dt: f64 = 0.0;
+            for &arm in &arms {
+                let (a, b) = (p.arm(arm).unwrap().joints, w.arm(arm).unwrap().joints);
+                let vel = robot.arm(arm).velocity_limits();
+                for j in 0..7 {
+                    let d = (b[j] - a[j]).abs();
+                    dt = dt.max(d / (0.5 * vel[j])).max(2.0 * d.sqrt());
+                }
+            }
+            time += dt * 1.02 + 1e-3;
+        }
+        w.time = time;
+        prev = Some(w.clone());
+    }
+}
+
 /// A towel/3 plan: fine-tune slot 0 on a left grasp at `designed`, release the right gripper,
-/// lift the left arm 10 cm. `envelope` and `offset` make the slot; the verified grid has spacing
-/// `resolution`.
+/// lift the left arm 10 cm, release it. `envelope` and `offset` make the slot; the verified grid
+/// is the compiler's, with spacing `resolution` (or the compiler's own, if that is finer).
 pub fn grasp_plan(
     robot: &Robot,
     start: PerArm<[f64; 7]>,
@@ -90,55 +171,60 @@ pub fn grasp_plan(
     offset: [f64; 3],
     resolution: f64,
 ) -> Plan {
+    grasp_plan_from(robot, start, designed, envelope, offset, resolution, &Approach::above())
+}
+
+/// [`grasp_plan`] with another [`Approach`].
+pub fn grasp_plan_from(
+    robot: &Robot,
+    start: PerArm<[f64; 7]>,
+    designed: [f64; 3],
+    envelope: Envelope,
+    offset: [f64; 3],
+    resolution: f64,
+    way: &Approach,
+) -> Plan {
     let n = 4;
-    let qs = grasp_waypoints(robot, start.left, designed, n);
+    let qs = grasp_waypoints(robot, start.left, designed, n, way);
+    let at = grasp_positions(designed, n, way);
     let pre = Trajectory {
         motion: Motion::Joint,
         fine_tune_slot: Some(0),
         points: vec![
             wp(0.0, Arm::Left, point(robot, Arm::Left, qs[0])),
-            wp(2.0, Arm::Left, point(robot, Arm::Left, qs[1])),
+            wp(2.0, Arm::Left, at_designed(robot, Arm::Left, qs[1], at[1].unwrap())),
         ],
     };
     let approach = Trajectory {
         motion: Motion::Cartesian,
         fine_tune_slot: Some(0),
-        points: (1..qs.len()).map(|k| wp(0.25 * (k - 1) as f64, Arm::Left, point(robot, Arm::Left, qs[k]))).collect(),
+        points: (1..qs.len())
+            .map(|k| wp(0.25 * (k - 1) as f64, Arm::Left, at_designed(robot, Arm::Left, qs[k], at[k].unwrap())))
+            .collect(),
     };
     let last = *qs.last().unwrap();
-    let lifted = ik(robot, Arm::Left, &down([designed[0], designed[1], designed[2] + 0.10]), &last);
+    let lifted = ik(robot, Arm::Left, &way.pose([designed[0], designed[1], designed[2] + 0.10]), &last);
     let lift = Trajectory {
         motion: Motion::Cartesian,
         fine_tune_slot: None,
         points: vec![
-            wp(0.0, Arm::Left, point(robot, Arm::Left, last)),
-            wp(1.0, Arm::Left, point(robot, Arm::Left, lifted)),
+            wp(0.0, Arm::Left, at_designed(robot, Arm::Left, last, *at.last().unwrap().as_ref().unwrap())),
+            wp(1.0, Arm::Left, at_designed(robot, Arm::Left, lifted, [designed[0], designed[1], designed[2] + 0.10])),
         ],
     };
-    // The verified grid: every waypoint but the first shifted and solved.
-    let half = match envelope {
-        Envelope::Sphere { radius } => [radius; 3],
-        Envelope::Box { half_extents } => half_extents,
-    };
-    let axis = |h: f64| -> Vec<f64> {
-        let m = (h / resolution).floor() as i64;
-        (-m..=m).map(|i| i as f64 * resolution).collect()
-    };
+    let (mut pre, mut approach, mut lift) = (pre, approach, lift);
+    for t in [&mut pre, &mut approach, &mut lift] {
+        retime(robot, t);
+    }
+    // The verified grid (the compiler's): every waypoint but the first shifted and solved.
+    let resolution = resolution.min(drape_compiler::verify::envelope_resolution(&envelope, &BackendOptions::default()));
     // One entry per waypoint of the tagged trajectories: the pre-grasp's end is the approach's start.
     let per_waypoint = |q: &[[f64; 7]]| -> Vec<[f64; 7]> { [&q[..2], &q[1..]].concat() };
     let mut samples = vec![EnvelopeSample { correction: [0.0; 3], joints: per_waypoint(&qs) }];
-    for x in axis(half[0]) {
-        for y in axis(half[1]) {
-            for z in axis(half[2]) {
-                let c = [x, y, z];
-                if c == [0.0; 3] || !envelope.contains(c) {
-                    continue;
-                }
-                let shifted =
-                    grasp_waypoints(robot, start.left, [designed[0] + x, designed[1] + y, designed[2] + z], n);
-                samples.push(EnvelopeSample { correction: c, joints: per_waypoint(&shifted) });
-            }
-        }
+    for c in drape_compiler::verify::envelope_grid(&envelope, resolution).into_iter().skip(1) {
+        let shifted =
+            grasp_waypoints(robot, start.left, [designed[0] + c[0], designed[1] + c[1], designed[2] + c[2]], n, way);
+        samples.push(EnvelopeSample { correction: c, joints: per_waypoint(&shifted) });
     }
     let steps = vec![
         step(
@@ -159,7 +245,29 @@ pub fn grasp_plan(
             vec![Action::Gripper { arm: Arm::Right, command: GripperCommand::Open }],
         ),
         step(2, StepKind::Move, "move left by (0, 0, 10 cm)", vec![Action::Wait { duration: 0.2 }, Action::Move(lift)]),
+        step(
+            3,
+            StepKind::Release,
+            "release left",
+            vec![Action::Gripper { arm: Arm::Left, command: GripperCommand::Open }],
+        ),
     ];
+    // Step times: the sum of their actions (gripper commands take no planned time here).
+    let mut steps = steps;
+    let mut time = 0.0;
+    for s in steps.iter_mut() {
+        s.start_time = time;
+        s.duration = s
+            .actions
+            .iter()
+            .map(|a| match a {
+                Action::Move(t) => t.duration(),
+                Action::Wait { duration } => *duration,
+                _ => 0.0,
+            })
+            .sum();
+        time += s.duration;
+    }
     let slot = FineTuneSlot {
         id: 0,
         step: 0,
@@ -177,10 +285,11 @@ pub fn grasp_plan(
             strategy: StrategyId { shape: Shape::Towel, configuration: Configuration::new(3).unwrap() },
             description: "hand-built test plan".into(),
             source: "tests/hand-built.drape".into(),
-            hashes: Hashes { source: "s".into(), robot: ROBOT_HASH.into(), workcell: WORKCELL_HASH.into() },
+            hashes: Hashes { source: "s".into(), robot: target().robot_hash, workcell: target().workcell_hash },
             tool_offset: robot.tool_offset(),
             timing: ron::from_str("(velocity_scale: 0.5, acceleration: 1.0, cartesian_speed: 0.1)").unwrap(),
-            duration: 6.0,
+            duration: time,
+            digest: String::new(),
         },
         start: StartState {
             holding: Arm::Right,
@@ -193,8 +302,12 @@ pub fn grasp_plan(
         steps,
         fine_tune_slots: vec![slot],
     };
-    // The same checks as a plan file read from disk.
-    Plan::from_ron(&plan.to_ron(), std::path::Path::new("hand-built")).unwrap()
+    let mut plan = plan;
+    plan.seal();
+    // The same checks as a plan file read from disk, and the runtime's verification.
+    let plan = Plan::from_ron(&plan.to_ron(), std::path::Path::new("hand-built")).unwrap();
+    verified(plan.clone());
+    plan
 }
 
 /// Rotation helper for tests that need another orientation.
