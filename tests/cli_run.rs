@@ -104,6 +104,9 @@ fn refusals_and_bad_options_move_nothing() {
     for f in ["common.drape", "workcell.ron", "towel/3.drape"] {
         std::fs::copy(repo().join("strategies").join(f), lib.join(f)).unwrap();
     }
+    // The robot description the workcell names (`../robot/baxter.ron`).
+    std::fs::create_dir_all(dir.path().join("robot")).unwrap();
+    std::fs::copy(repo().join("robot/baxter.ron"), dir.path().join("robot/baxter.ron")).unwrap();
     let o = drape(&[
         "run",
         "--format",

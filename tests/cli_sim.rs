@@ -146,6 +146,11 @@ fn design_drafts_strategies_that_check() {
     for f in ["common.drape", "workcell.ron"] {
         std::fs::copy(repo.join(f), lib.join(f)).unwrap();
     }
+    // The robot description the workcell names, wherever the copy is.
+    let robot = repo.join("../robot/baxter.ron").canonicalize().unwrap();
+    let cell = std::fs::read_to_string(lib.join("workcell.ron")).unwrap();
+    std::fs::write(lib.join("workcell.ron"), cell.replace("../robot/baxter.ron", &robot.display().to_string()))
+        .unwrap();
     let json = lib.join("drafts.json");
     // The library's own draft of towel/9 (the four instances, seed 1): deterministic.
     let (code, stdout, stderr) =

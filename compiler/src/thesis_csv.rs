@@ -191,6 +191,8 @@ pub fn parse(text: &str, file: FileId) -> (Vec<Row>, Vec<Diagnostic>) {
     let mut rows = Vec::new();
     let mut diags = Vec::new();
     let mut offset = 0;
+    // The authors number the rows of each file 1, 2, 3, ...: a gap is a lost motion.
+    let mut last_step: u32 = 0;
     for (n, line) in text.split_inclusive('\n').enumerate() {
         let start = offset;
         offset += line.len();
@@ -227,13 +229,32 @@ pub fn parse(text: &str, file: FileId) -> (Vec<Row>, Vec<Diagnostic>) {
         let mut nums = [0.0f64; 14];
         let mut bad = false;
         for (k, num) in nums.iter_mut().enumerate() {
+            // Positions are metres within reach; quaternion components at most 1 in size (a
+            // little more for the authors' unnormalised ones).
+            let position = matches!(k, 0..=2 | 7..=9);
+            let bound = if position { crate::bounds::MAX_LENGTH } else { 2.0 };
             match fields[k + 1].trim().parse::<f64>() {
+                Ok(v) if v.is_finite() && v.abs() > bound => {
+                    let what = if position { "a position in metres" } else { "a quaternion component" };
+                    diags.push(
+                        Diagnostic::new(
+                            Code::MalformedThesisCsv,
+                            format!(
+                                "`{}` is out of range for {what} (at most {bound} in size)",
+                                clip(fields[k + 1].trim())
+                            ),
+                        )
+                        .with_primary(file, field_span(k + 1), "out of range")
+                        .with_help("positions are metres and quaternions unitless, e.g. `0.5524063666`"),
+                    );
+                    bad = true;
+                }
                 Ok(v) if v.is_finite() => *num = v,
                 _ => {
                     diags.push(
                         Diagnostic::new(
                             Code::MalformedThesisCsv,
-                            format!("`{}` is not a finite number", fields[k + 1].trim()),
+                            format!("`{}` is not a finite number", clip(fields[k + 1].trim())),
                         )
                         .with_primary(file, field_span(k + 1), "expected a number")
                         .with_help("positions are metres and quaternions unitless, e.g. `0.5524063666`"),
@@ -242,14 +263,41 @@ pub fn parse(text: &str, file: FileId) -> (Vec<Row>, Vec<Diagnostic>) {
                 }
             }
         }
-        let step = fields[0].trim().parse::<u32>().unwrap_or(n as u32);
+        let step = match fields[0].trim().parse::<u32>() {
+            Ok(step) if step == last_step + 1 => step,
+            Ok(step) => {
+                diags.push(
+                    Diagnostic::new(
+                        Code::MalformedThesisCsv,
+                        format!("row step {step} follows step {last_step}: a row is missing, repeated or out of order"),
+                    )
+                    .with_primary(file, field_span(0), format!("expected step {}", last_step + 1))
+                    .with_help("the rows of each stage file are numbered 1, 2, 3, ...; restore the missing row"),
+                );
+                bad = true;
+                step
+            }
+            Err(_) => {
+                diags.push(
+                    Diagnostic::new(
+                        Code::MalformedThesisCsv,
+                        format!("`{}` is not a step number", clip(fields[0].trim())),
+                    )
+                    .with_primary(file, field_span(0), "expected 1, 2, 3, ...")
+                    .with_help("the first column numbers the rows of the stage file from 1"),
+                );
+                bad = true;
+                last_step + 1
+            }
+        };
+        last_step = step;
         let direction = match fields[15].trim() {
             "left" => Some(Direction::Left),
             "right" => Some(Direction::Right),
             "both" => Some(Direction::Both),
             other => {
                 diags.push(
-                    Diagnostic::new(Code::MalformedThesisCsv, format!("unknown direction `{other}`"))
+                    Diagnostic::new(Code::MalformedThesisCsv, format!("unknown direction `{}`", clip(other)))
                         .with_primary(file, field_span(15), "expected `left`, `right` or `both`")
                         .with_help("the direction column names the arm that moves: `left`, `right` or `both`"),
                 );
@@ -260,7 +308,7 @@ pub fn parse(text: &str, file: FileId) -> (Vec<Row>, Vec<Diagnostic>) {
         let gripper = GripperCode::decode(&raw);
         if gripper.is_none() {
             diags.push(
-                Diagnostic::new(Code::UnknownGripperCode, format!("unknown gripper code `{raw}`"))
+                Diagnostic::new(Code::UnknownGripperCode, format!("unknown gripper code `{}`", clip(&raw)))
                     .with_primary(file, field_span(16), "not a gripper code")
                     .with_help(
                         "use `open` (no command) or `w_` followed by `r_` / `l_` and `c` (close) / `o` (open), \
@@ -272,7 +320,7 @@ pub fn parse(text: &str, file: FileId) -> (Vec<Row>, Vec<Diagnostic>) {
         let mut pose = |p: usize, q: usize, arm: &str| -> Option<Pose> {
             let quat = [nums[q], nums[q + 1], nums[q + 2], nums[q + 3]];
             let len = quat.iter().map(|x| x * x).sum::<f64>().sqrt();
-            if len < 1e-9 {
+            if !(len >= 1e-9) {
                 diags.push(
                     Diagnostic::new(Code::MalformedThesisCsv, format!("the {arm} quaternion is zero"))
                         .with_primary(file, span, "no orientation")
@@ -325,32 +373,63 @@ pub struct Imported {
     pub stages: Vec<Vec<Row>>,
 }
 
-/// Reads `designing_stage_1.csv`, `_2`, ... of `dir` (stopping at the first missing one).
+/// Reads `designing_stage_1.csv`, `_2`, ... of `dir`: every stage file from 1 to the highest
+/// present (a gap is an error, not a shorter strategy); a stage file without rows is `E0501`.
 pub fn import_dir(dir: &Path, shape: Shape, configuration: Configuration) -> Result<Imported, ImportError> {
     let mut sources = SourceMap::new();
     let mut stages = Vec::new();
     let mut diagnostics = Vec::new();
-    for n in 1.. {
+    let io = |path: &Path, message: String| ImportError::Io { path: path.to_path_buf(), message };
+    let entries = std::fs::read_dir(dir).map_err(|e| io(dir, e.to_string()))?;
+    let mut present: Vec<u32> = entries
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            name.strip_prefix("designing_stage_")?.strip_suffix(".csv")?.parse::<u32>().ok()
+        })
+        .filter(|n| (1..=1000).contains(n))
+        .collect();
+    present.sort_unstable();
+    let Some(&highest) = present.last() else {
+        return Err(io(dir, "no designing_stage_1.csv in it; give the folder of the authors' stage files".into()));
+    };
+    if let Some(missing) = (1..=highest).find(|n| present.binary_search(n).is_err()) {
+        let found: Vec<String> = present.iter().map(u32::to_string).collect();
+        return Err(io(
+            dir,
+            format!(
+                "designing_stage_{missing}.csv is missing (stage files {} are there): the strategy would be imported without that stage's motions",
+                found.join(", ")
+            ),
+        ));
+    }
+    for n in 1..=highest {
         let path = dir.join(format!("designing_stage_{n}.csv"));
-        if !path.is_file() {
-            if n == 1 {
-                return Err(ImportError::Io {
-                    path: dir.to_path_buf(),
-                    message: "no designing_stage_1.csv in it; give the folder of the authors' stage files".into(),
-                });
-            }
-            break;
-        }
-        let text = std::fs::read_to_string(&path)
-            .map_err(|e| ImportError::Io { path: path.clone(), message: e.to_string() })?;
+        let text =
+            drape_core::read_input_text(&path, drape_core::TEXT_INPUT_LIMIT).map_err(|e| io(&path, e.to_string()))?;
         let name = path.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
         let file = sources.add(name, path.clone(), text.clone());
         let (rows, d) = parse(&text, file);
+        if rows.is_empty() && d.is_empty() {
+            let end = text.find('\n').unwrap_or(text.len());
+            diagnostics.push(
+                Diagnostic::new(Code::MalformedThesisCsv, format!("designing_stage_{n}.csv has no rows"))
+                    .with_primary(file, Span::new(0, end), "no rows after this")
+                    .with_help(
+                        "a stage file has the header and at least one row; restore the file or remove the later stages",
+                    ),
+            );
+        }
         diagnostics.extend(d);
         stages.push(rows);
     }
     let text = to_strategy(&stages, shape, configuration, dir);
     Ok(Imported { text, sources, diagnostics, stages })
+}
+
+/// A field for a message, cut to 40 characters.
+fn clip(s: &str) -> String {
+    if s.chars().count() <= 40 { s.to_string() } else { format!("{}...", s.chars().take(37).collect::<String>()) }
 }
 
 /// Largest idle-arm change still taken as recorded jitter: metres, and radians (the authors'

@@ -8,7 +8,10 @@
 //! `--require-complete`. Cases of the kinematics codes (`E04xx`, `W04xx`) are compiled against
 //! the built-in Baxter and thesis lab (the back end's diagnostics included); cases of the thesis
 //! CSV codes (`E05xx`, `W05xx`) are folders of `designing_stage_N.csv` files, imported as
-//! `towel/1`.
+//! `towel/1`. Cases of the plan-file codes are folders with a strategy and a `plan-edits` file: the
+//! strategy is compiled against the built-in Baxter, its plan edited as the file says (one
+//! `JSON-POINTER = JSON-VALUE` a line; `reseal` recomputes the digest afterwards, as a forger
+//! would), written and read back, and verified; the faults are rendered at the steps' source.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -61,6 +64,9 @@ fn render(case: &Path) -> (String, Vec<Code>) {
     let name = case.file_name().expect("a name").to_string_lossy().into_owned();
     let range = name.get(1..3).unwrap_or("");
     let renderer = HumanRenderer::plain();
+    if case.join("plan-edits").is_file() {
+        return render_plan_case(&case, &options, &renderer);
+    }
     if range == "05" {
         let shape = drape_core::Shape::Towel;
         let configuration = drape_core::Configuration::new(1).expect("1 is a configuration");
@@ -90,6 +96,81 @@ fn render(case: &Path) -> (String, Vec<Code>) {
         report.strategies.len()
     );
     (out, report.diagnostics.iter().map(|d| d.code).collect())
+}
+
+/// A plan-file case: compile, edit, write, read, verify, render.
+fn render_plan_case(case: &Path, options: &Options, renderer: &HumanRenderer) -> (String, Vec<Code>) {
+    use drape_compiler::plan::Plan;
+    use drape_grammar::Span;
+    use drape_grammar::diagnostics::Diagnostic;
+    let target = Target::builtin();
+    let c = compile(&[case.to_path_buf()], options, &target);
+    assert!(!c.report.has_errors(), "{}: the strategy of a plan case must compile", case.display());
+    let plan = c.plans.first().expect("a plan").clone();
+    let edits = std::fs::read_to_string(case.join("plan-edits")).expect("plan-edits");
+    let mut json = serde_json::to_value(&plan).expect("plans are JSON");
+    let mut reseal = false;
+    for line in edits.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with('#')) {
+        if line == "reseal" {
+            reseal = true;
+            continue;
+        }
+        let (pointer, value) = line.split_once(" = ").expect("POINTER = VALUE");
+        let slot = json.pointer_mut(pointer).unwrap_or_else(|| panic!("{}: no {pointer} in the plan", case.display()));
+        *slot = serde_json::from_str(value).expect("a JSON value");
+    }
+    let mut edited: Plan = serde_json::from_value(json).expect("still a plan");
+    if reseal {
+        edited.seal();
+    }
+    let read = Plan::from_ron(&edited.to_ron(), Path::new("edited.plan.ron")).expect("the edited plan parses");
+    let faults = match drape_compiler::verify::check(&read, &target, &Default::default()) {
+        Ok(()) => return ("-- the edited plan verifies\n".to_string(), Vec::new()),
+        Err(f) => f,
+    };
+    let sources = &c.report.sources;
+    let mut out = String::new();
+    let mut codes = Vec::new();
+    for f in &faults.faults {
+        let mut d = Diagnostic::new(f.code(), f.to_string())
+            .with_help("recompile it with `drape compile`; never edit plan files by hand");
+        let span = f.step.and_then(|s| read.steps.get(s)).map(|s| &s.span);
+        if let Some(span) = span
+            && let Some(file) = sources.find(&span.file)
+            && let Some(src) = sources.get(file)
+            && let (Some(a), Some(b)) = (src.line_start(span.line as usize), src.line_start(span.end_line as usize))
+        {
+            let start = a + span.column.saturating_sub(1) as usize;
+            let end = (b + span.end_column.saturating_sub(1) as usize).max(start);
+            d = d.with_primary(file, Span::new(start, end.min(src.text().len())), "this step");
+        }
+        codes.push(d.code);
+        out.push_str(&renderer.render(&d, sources));
+    }
+    let _ = writeln!(out, "-- {} fault(s), {} more", faults.faults.len(), faults.more);
+    // Digests and hashes change with every compiler change: not part of the expected text.
+    (scrub_hashes(&out), codes)
+}
+
+/// Replaces runs of 12 or more hex digits by `<hash>`.
+fn scrub_hashes(text: &str) -> String {
+    let mut out = String::new();
+    let mut run = String::new();
+    for ch in text.chars().chain(std::iter::once(' ')) {
+        if ch.is_ascii_hexdigit() {
+            run.push(ch);
+            continue;
+        }
+        if run.len() >= 12 {
+            out.push_str("<hash>");
+        } else {
+            out.push_str(&run);
+        }
+        run.clear();
+        out.push(ch);
+    }
+    out.pop();
+    out
 }
 
 fn expected_path(case: &Path) -> PathBuf {

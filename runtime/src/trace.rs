@@ -140,6 +140,14 @@ pub enum TraceError {
         /// serde_json's message.
         message: String,
     },
+    /// No complete record at all: an empty file, NUL bytes, or not a trace.
+    #[error("{path} is not a run trace: {what} (a trace is one JSON record a line, as `drape run` writes it)")]
+    NotATrace {
+        /// The file.
+        path: PathBuf,
+        /// What was found instead.
+        what: String,
+    },
 }
 
 /// Writes a trace, one flushed record at a time.
@@ -217,26 +225,38 @@ pub struct Trace {
     pub truncated: Option<usize>,
 }
 
-/// Reads a trace, tolerating a truncated last line.
+/// Reads a trace (a regular file of at most [`drape_core::DATA_INPUT_LIMIT`] bytes), tolerating a
+/// truncated last line; a file without a single complete record is not a trace.
 pub fn read_trace(path: &Path) -> Result<Trace, TraceError> {
-    let bytes = std::fs::read(path).map_err(|source| TraceError::Io { path: path.to_path_buf(), source })?;
-    let text = String::from_utf8_lossy(&bytes);
+    let bytes = drape_core::read_input(path, drape_core::DATA_INPUT_LIMIT)
+        .map_err(|source| TraceError::Io { path: path.to_path_buf(), source })?;
     let mut lines = Vec::new();
     let mut truncated = None;
-    let parts: Vec<&str> = text.split('\n').collect();
+    let parts: Vec<&[u8]> = bytes.split(|b| *b == b'\n').collect();
     for (i, part) in parts.iter().enumerate() {
-        if part.trim().is_empty() {
+        if part.iter().all(|b| b.is_ascii_whitespace()) {
             continue;
         }
         // Only the last line may lack its newline, and only it may be cut short.
         let last = i + 1 == parts.len();
-        match serde_json::from_str::<Line>(part) {
+        let parsed = std::str::from_utf8(part)
+            .map_err(|e| format!("not UTF-8 text (invalid byte at column {})", e.valid_up_to() + 1))
+            .and_then(|text| serde_json::from_str::<Line>(text).map_err(|e| e.to_string()));
+        match parsed {
             Ok(line) => lines.push(line),
             Err(_) if last => truncated = Some(part.len()),
-            Err(e) => {
-                return Err(TraceError::Corrupt { path: path.to_path_buf(), line: i + 1, message: e.to_string() });
-            }
+            Err(message) => return Err(TraceError::Corrupt { path: path.to_path_buf(), line: i + 1, message }),
         }
+    }
+    if lines.is_empty() {
+        let what = if bytes.is_empty() {
+            "the file is empty".to_string()
+        } else if bytes.iter().all(|b| *b == 0) {
+            format!("{} NUL bytes", bytes.len())
+        } else {
+            format!("{} bytes without one complete record", bytes.len())
+        };
+        return Err(TraceError::NotATrace { path: path.to_path_buf(), what });
     }
     Ok(Trace { lines, truncated })
 }
@@ -420,5 +440,34 @@ mod tests {
         std::fs::write(&path, text).unwrap();
         let e = read_trace(&path).unwrap_err().to_string();
         assert!(e.contains("line 2"), "{e}");
+    }
+
+    #[test]
+    fn empty_nul_and_garbage_files_are_not_traces() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.jsonl");
+        for (bytes, what) in [
+            (&b""[..], "empty"),
+            (&[0u8; 64][..], "64 NUL bytes"),
+            (&b"garbage without a final newline"[..], "31 bytes"),
+            (&[0xff, 0xfe, b'x'][..], "3 bytes"),
+        ] {
+            std::fs::write(&path, bytes).unwrap();
+            let e = read_trace(&path).unwrap_err();
+            assert!(matches!(e, TraceError::NotATrace { .. }) && e.to_string().contains(what), "{e}");
+        }
+        // Invalid UTF-8 in a complete line is corruption, not a lossy read.
+        let mut w = Vec::new();
+        w.extend_from_slice(&[0xff, b'\n']);
+        w.extend_from_slice(br#"{"t":0.5,"record":"note","step":1,"message":"x"}"#);
+        w.push(b'\n');
+        std::fs::write(&path, &w).unwrap();
+        assert!(read_trace(&path).unwrap_err().to_string().contains("not UTF-8"));
+        // The truncated last line's length is counted in bytes.
+        let mut ok = br#"{"t":0.5,"record":"note","step":1,"message":"x"}"#.to_vec();
+        ok.push(b'\n');
+        ok.extend_from_slice("é{".as_bytes());
+        std::fs::write(&path, &ok).unwrap();
+        assert_eq!(read_trace(&path).unwrap().truncated, Some(3));
     }
 }

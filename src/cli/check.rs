@@ -32,22 +32,16 @@ pub struct CheckArgs {
 /// Runs `drape check`.
 pub fn run(args: CheckArgs, format: Format) -> Exit {
     let mut options = Options { require_complete: args.require_complete, ..Options::default() };
-    if let Some(path) = &args.workcell {
-        match drape_robot::Workcell::load(path) {
-            Ok(w) => options.workcell = Some(w),
-            Err(e) => {
-                eprintln!("error: {e}");
-                return Exit::Usage;
-            }
-        }
-    }
+    // The workcell (and the robot it names) first, with or without the kinematic checks: a broken
+    // one is the same usage error either way, before anything is checked against it.
+    let target = match super::compile::target_for(args.workcell.as_deref(), &args.paths, format) {
+        Ok(t) => t,
+        Err(e) => return e,
+    };
+    options.workcell = Some(target.workcell.clone());
     let report = if args.no_kinematics {
         check(&args.paths, &options)
     } else {
-        let target = match super::compile::target_for(args.workcell.as_deref(), &args.paths) {
-            Ok(t) => t,
-            Err(e) => return e,
-        };
         let mut c = drape_compiler::compile(&args.paths, &options, &target);
         // A strategy passes when it also passes the kinematic checks (it has a plan).
         let planned: Vec<_> = c.plans.iter().map(|p| p.header.strategy).collect();

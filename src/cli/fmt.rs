@@ -30,8 +30,14 @@ pub fn run(args: FmtArgs, format: Format) -> Exit {
     for path in &paths {
         if path.as_os_str() == "-" {
             let mut bytes = Vec::new();
-            if let Err(e) = std::io::stdin().read_to_end(&mut bytes) {
+            let limit = drape_core::TEXT_INPUT_LIMIT;
+            if let Err(e) = std::io::stdin().take(limit + 1).read_to_end(&mut bytes) {
                 eprintln!("error: cannot read stdin: {e}");
+                io_error = true;
+                continue;
+            }
+            if bytes.len() as u64 > limit {
+                eprintln!("error: stdin is more than the {} MB drape reads as a strategy", limit >> 20);
                 io_error = true;
                 continue;
             }
@@ -57,7 +63,7 @@ pub fn run(args: FmtArgs, format: Format) -> Exit {
         }
         for file in found {
             files += 1;
-            let bytes = match std::fs::read(&file) {
+            let bytes = match drape_core::read_input(&file, drape_core::TEXT_INPUT_LIMIT) {
                 Ok(b) => b,
                 Err(e) => {
                     eprintln!("error: cannot read {}: {e}", file.display());

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use drape_compiler::thesis_csv::import_dir;
 use drape_core::{Configuration, Shape};
-use drape_grammar::diagnostics::HumanRenderer;
+use drape_grammar::diagnostics::{HumanRenderer, json_report};
 
 use super::{Exit, Format};
 
@@ -36,42 +36,56 @@ pub enum ImportWhat {
     },
 }
 
-/// Runs `drape import`.
+/// Runs `drape import`. Writes nothing unless every row was read and the strategy it makes
+/// parses.
 pub fn run(args: ImportArgs, format: Format) -> Exit {
     let ImportWhat::ThesisCsv { dir, shape, configuration, output } = args.what;
     let shape: Shape = match shape.parse() {
         Ok(s) => s,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return Exit::Usage;
-        }
+        Err(e) => return super::fail(format, Exit::Usage, None, None, e),
     };
     let configuration: Configuration = match configuration.parse() {
         Ok(c) => c,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return Exit::Usage;
-        }
+        Err(e) => return super::fail(format, Exit::Usage, None, None, e),
     };
     let imported = match import_dir(&dir, shape, configuration) {
         Ok(i) => i,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return Exit::Usage;
-        }
+        Err(e) => return super::fail(format, Exit::Usage, Some("E0501"), Some(&dir), e),
     };
-    let renderer = HumanRenderer::for_stderr();
-    for d in &imported.diagnostics {
-        eprint!("{}", renderer.render(d, &imported.sources));
-    }
     let errors = imported.diagnostics.iter().filter(|d| d.is_error()).count();
+    if format == Format::Json {
+        let json = json_report(&imported.diagnostics, &imported.sources, imported.sources.len());
+        let written = (errors == 0).then(|| output.display().to_string());
+        let object = serde_json::json!({ "diagnostics": json, "wrote": written });
+        println!("{object}");
+    } else {
+        let renderer = HumanRenderer::for_stderr();
+        for d in &imported.diagnostics {
+            eprint!("{}", renderer.render(d, &imported.sources));
+        }
+    }
     if errors > 0 {
         eprintln!("error: {errors} row(s) could not be read; nothing written");
         return Exit::Diagnostics;
     }
+    // The importer's own output must be a strategy drape can read: never write one that is not.
+    if let Err(e) = drape_grammar::parse(&imported.text) {
+        return super::fail(
+            format,
+            Exit::Diagnostics,
+            Some("E0501"),
+            Some(&dir),
+            format!("the imported strategy does not parse ({}); nothing written", super::clip(&e.message, 300)),
+        );
+    }
     if let Err(e) = drape_core::write_atomic(&output, imported.text.as_bytes()) {
-        eprintln!("error: cannot write {}: {e}", output.display());
-        return Exit::Usage;
+        return super::fail(
+            format,
+            Exit::Usage,
+            None,
+            Some(&output),
+            format!("cannot write {}: {e}", output.display()),
+        );
     }
     let rows: usize = imported.stages.iter().map(Vec::len).sum();
     if format == Format::Human {

@@ -43,6 +43,68 @@ pub enum Exit {
     Abort = 3,
 }
 
+/// A message cut to at most `max` characters (a 5 MB string is not echoed whole).
+pub(crate) fn clip(text: &str, max: usize) -> String {
+    let n = text.chars().count();
+    if n <= max {
+        return text.to_string();
+    }
+    let head: String = text.chars().take(max).collect();
+    format!("{head}... ({} more characters)", n - max)
+}
+
+/// Reports an error that stops a command: `error: MESSAGE` on stderr and, with `--format json`,
+/// one `{"error": {"code", "message", "file", "exit"}}` object on stdout (with `--format github`
+/// an `::error` annotation), so that tools always get an answer. Returns `exit`.
+pub(crate) fn fail(
+    format: Format,
+    exit: Exit,
+    code: Option<&str>,
+    file: Option<&std::path::Path>,
+    message: impl std::fmt::Display,
+) -> Exit {
+    let message = clip(&message.to_string(), 4000);
+    eprintln!("error: {message}");
+    match format {
+        Format::Json => {
+            let object = serde_json::json!({
+                "error": {
+                    "code": code,
+                    "message": message,
+                    "file": file.map(|f| f.display().to_string()),
+                    "exit": exit as u8,
+                }
+            });
+            println!("{object}");
+        }
+        Format::Github => {
+            let data = |s: &str| s.replace('%', "%25").replace('\r', "%0D").replace('\n', "%0A");
+            let prop = |s: &str| data(s).replace(':', "%3A").replace(',', "%2C");
+            let mut props = Vec::new();
+            if let Some(f) = file {
+                props.push(format!("file={}", prop(&f.display().to_string())));
+            }
+            if let Some(c) = code {
+                props.push(format!("title={}", prop(c)));
+            }
+            let props = if props.is_empty() { String::new() } else { format!(" {}", props.join(",")) };
+            println!("::error{props}::{}", data(&message));
+        }
+        Format::Human => {}
+    }
+    exit
+}
+
+/// The diagnostic code of a plan file that cannot be read as one: corrupt is `E0503`, another
+/// schema is `E0505` (stale), unreadable has none.
+pub(crate) fn plan_error_code(e: &drape_compiler::plan::PlanError) -> Option<&'static str> {
+    match e {
+        drape_compiler::plan::PlanError::Io { .. } => None,
+        drape_compiler::plan::PlanError::Corrupt { .. } => Some("E0503"),
+        drape_compiler::plan::PlanError::Schema { .. } => Some("E0505"),
+    }
+}
+
 impl From<Exit> for ExitCode {
     fn from(e: Exit) -> ExitCode {
         ExitCode::from(e as u8)

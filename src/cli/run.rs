@@ -111,7 +111,19 @@ fn run_csv(
     use drape_runtime::{Executor, ExecutorOptions, FineTuneMode, Outcome, Record};
     let id = drape_core::StrategyId { shape: args.shape, configuration: args.configuration };
     let Some(plan) = lib.get(id) else {
-        return usage(format!("no compiled plan for {id}; write strategies/{}/{}.drape", id.shape, id.configuration));
+        if let Some(reason) = lib.refusal(id) {
+            return super::fail(
+                format,
+                Exit::Abort,
+                None,
+                None,
+                format!("the plan for {id} was refused, nothing moved: {reason}"),
+            );
+        }
+        return usage(
+            format,
+            format!("no compiled plan for {id}; write strategies/{}/{}.drape", id.shape, id.configuration),
+        );
     };
     let out = args.out.clone().unwrap_or_else(|| path.with_extension("csv"));
     let start = Record::Start {
@@ -121,7 +133,7 @@ fn run_csv(
         scene: format!("plan {id} chosen on the command line, written to {}", out.display()),
     };
     if let Err(e) = trace.write(start) {
-        return usage(e);
+        return usage(format, e);
     }
     let mut backend = CsvBackend::new(plan);
     let opts = ExecutorOptions { fine_tune_mode: FineTuneMode::Designed, ..ExecutorOptions::default() };
@@ -131,7 +143,7 @@ fn run_csv(
         Outcome::Aborted { reason, .. } => ("aborted", Some(reason.clone())),
     };
     if let Err(e) = backend.finish(&out) {
-        return usage(format!("cannot write {}: {e}", out.display()));
+        return usage(format, format!("cannot write {}: {e}", out.display()));
     }
     let end = Record::Outcome {
         outcome: name.into(),
@@ -142,7 +154,7 @@ fn run_csv(
         coverage_after: None,
     };
     if let Err(e) = trace.write(end) {
-        return usage(e);
+        return usage(format, e);
     }
     let report = drape_runtime::run::RunReport {
         backend: "csv".into(),
@@ -159,7 +171,7 @@ fn run_csv(
     match format {
         Format::Json => match serde_json::to_string(&report) {
             Ok(s) => println!("{s}"),
-            Err(e) => return usage(format!("cannot print JSON: {e}")),
+            Err(e) => return usage(format, format!("cannot print JSON: {e}")),
         },
         _ => {
             println!("drape run on the csv backend (commands only: no perception, no camera, grasps not verified)");
@@ -176,9 +188,8 @@ fn run_csv(
     if name == "completed" { Exit::Ok } else { Exit::Abort }
 }
 
-fn usage(message: impl std::fmt::Display) -> Exit {
-    eprintln!("error: {message}");
-    Exit::Usage
+fn usage(format: Format, message: impl std::fmt::Display) -> Exit {
+    super::fail(format, Exit::Usage, None, None, message)
 }
 
 /// `drape sim run PLAN`: executes one compiled plan on a simulated garment of the plan's shape,
@@ -193,7 +204,7 @@ pub(crate) fn sim_run(
 ) -> Exit {
     let id = match drape_compiler::plan::Plan::load(&plan) {
         Ok(p) => p.header.strategy,
-        Err(e) => return usage(e),
+        Err(e) => return super::fail(format, Exit::Usage, super::plan_error_code(&e), Some(&plan), e),
     };
     let gates = Gates::default();
     let args = RunArgs {
@@ -223,19 +234,24 @@ pub(super) fn default_strategies() -> Option<PathBuf> {
     cwd.ancestors().map(|d| d.join("strategies")).find(|d| d.join("workcell.ron").is_file())
 }
 
-fn library(args: &RunArgs, target: &Target) -> Result<(Library, LoadReport, String), Exit> {
+fn library(args: &RunArgs, target: &Target, format: Format) -> Result<(Library, LoadReport, String), Exit> {
     if let Some(dir) = &args.plans {
         if !dir.is_dir() {
-            // One plan file: unreadable or corrupt is a usage error, unverified is a refusal.
-            drape_compiler::plan::Plan::load(dir).map_err(usage)?;
+            // One plan file: unreadable or corrupt is a usage error; one that fails verification
+            // (or is stale) is refused before anything is simulated or moved.
+            drape_compiler::plan::Plan::load(dir)
+                .map_err(|e| super::fail(format, Exit::Usage, super::plan_error_code(&e), Some(dir), e))?;
             let (lib, report) = Library::load_files(vec![dir.clone()], target);
+            if let Some(r) = report.rejected.first() {
+                return Err(super::fail(format, Exit::Diagnostics, r.code.as_deref(), Some(dir), &r.reason));
+            }
             return Ok((lib, report, format!("plan {}", dir.display())));
         }
-        let (lib, report) = Library::load_dir(dir, target).map_err(usage)?;
+        let (lib, report) = Library::load_dir(dir, target).map_err(|e| usage(format, e))?;
         return Ok((lib, report, format!("plans from {}", dir.display())));
     }
     let dir = args.strategies.clone().or_else(default_strategies).ok_or_else(|| {
-        usage("no strategy library: run from the drape repository, or give --strategies DIR or --plans DIR")
+        usage(format, "no strategy library: run from the drape repository, or give --strategies DIR or --plans DIR")
     })?;
     let (lib, report) = Library::compile(std::slice::from_ref(&dir), target);
     Ok((lib, report, format!("compiled {} in-process", dir.display())))
@@ -252,13 +268,14 @@ fn trace_path(args: &RunArgs) -> PathBuf {
 /// Runs `drape run`.
 pub fn run(args: RunArgs, format: Format) -> Exit {
     let perception = match (args.perception, &args.models) {
-        (Some(Perception::Oracle), Some(_)) => return usage("--models is for --perception models, not oracle"),
+        (Some(Perception::Oracle), Some(_)) => return usage(format, "--models is for --perception models, not oracle"),
         (Some(p), _) => p,
         (None, Some(_)) => Perception::Models,
         (None, None) => Perception::Oracle,
     };
     if args.backend == Backend::Ros {
         return usage(
+            format,
             "`drape run --backend ros` needs a garment recognised by trained models on the real robot, which this \
              build does not wire into `drape run`; the ROS backend is exercised end to end by `cargo test -p \
              drape-runtime --features ros` (a compiled plan on the fake Baxter)",
@@ -267,6 +284,7 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
     #[cfg(not(feature = "torch"))]
     if perception == Perception::Models {
         return usage(
+            format,
             "--perception models needs a drape built with `--features torch` (scripts/setup.d/torch.sh installs \
              libtorch); this build has no networks: use --perception oracle (the simulator's ground truth, labelled \
              as such)",
@@ -274,6 +292,7 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
     }
     if perception == Perception::Models && args.models.is_none() {
         return usage(
+            format,
             "--perception models needs --models DIR (DIR/garnet and DIR/kcnet, as `drape perception train --out` writes)",
         );
     }
@@ -283,7 +302,7 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
         restrict_to_shape: !args.no_shape_restriction,
     };
     if let Err(e) = gates.validate() {
-        return usage(e);
+        return usage(format, e);
     }
     let target = match args.workcell.clone().or_else(|| args.strategies.as_ref().map(|s| s.join("workcell.ron"))) {
         Some(w) => Target::load(&w),
@@ -291,16 +310,28 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
     };
     let target = match target {
         Ok(t) => t,
-        Err(e) => return usage(e),
+        Err(e) => return usage(format, e),
     };
-    let (lib, load, origin) = match library(&args, &target) {
+    let (lib, load, origin) = match library(&args, &target, format) {
         Ok(x) => x,
         Err(exit) => return exit,
     };
+    if args.backend == Backend::Csv
+        && let Some(out) = &args.out
+    {
+        // Checked before anything runs, not after the whole run.
+        let dir = out.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        if !dir.is_dir() {
+            return usage(format, format!("--out {}: the folder {} does not exist", out.display(), dir.display()));
+        }
+        if out.is_dir() {
+            return usage(format, format!("--out {} is a folder; give a file name", out.display()));
+        }
+    }
     let path = trace_path(&args);
     let trace = match TraceWriter::create(&path) {
         Ok(t) => t,
-        Err(e) => return usage(e),
+        Err(e) => return usage(format, e),
     };
     if args.backend == Backend::Csv {
         return run_csv(&args, &lib, &target, trace, &path, format);
@@ -325,13 +356,13 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
         #[cfg(feature = "torch")]
         (Perception::Models, Some(dir)) => match drape_runtime::models::ModelPerceiver::load(dir, args.seed) {
             Ok(m) => Box::new(m),
-            Err(e) => return usage(e),
+            Err(e) => return usage(format, e),
         },
         _ => Box::new(Oracle),
     };
     let result = match run_sim(&scene, &lib, &target.robot, &target.workcell, perceiver.as_mut(), &opts, trace) {
         Ok(r) => r,
-        Err(e) => return usage(e),
+        Err(e) => return usage(format, e),
     };
     let exit = if result.report.outcome == "completed" { Exit::Ok } else { Exit::Abort };
     match format {
@@ -342,7 +373,7 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
                     eprintln!("{}: {r}", result.report.outcome);
                 }
             }
-            Err(e) => return usage(format!("cannot print JSON: {e}")),
+            Err(e) => return usage(format, format!("cannot print JSON: {e}")),
         },
         _ => print_human(&result, &lib, &load, &origin, &path),
     }

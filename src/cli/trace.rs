@@ -28,10 +28,7 @@ pub fn run(args: TraceArgs, format: Format) -> Exit {
     let TraceCommand::Show { file } = args.command;
     let trace = match read_trace(&file) {
         Ok(t) => t,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return Exit::Usage;
-        }
+        Err(e) => return super::fail(format, Exit::Usage, None, Some(&file), e),
     };
     let summary = trace.summary(&file);
     match format {
