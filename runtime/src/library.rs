@@ -215,23 +215,26 @@ impl Library {
                 stale_marks.push((path, by_name));
                 continue;
             }
-            let plan = match Plan::load(&path) {
-                Ok(plan) => plan,
-                Err(e) => {
-                    bad.push((path, by_name, None, e.to_string()));
-                    continue;
-                }
-            };
-            let id = plan.header.strategy;
-            if plan.header.source.is_file()
-                && let Err(stale) = drape_compiler::check_plan_fresh(&plan, target)
-            {
-                bad.push((path, Some(id), Some("E0505"), stale.to_string()));
+            match Plan::load(&path) {
+                Ok(plan) => good.push((path, plan)),
+                Err(e) => bad.push((path, by_name, None, e.to_string())),
+            }
+        }
+        let sources: Vec<(PathBuf, StrategyId, PathBuf)> =
+            good.iter().map(|(path, p)| (path.clone(), p.header.strategy, p.header.source.clone())).collect();
+        let (mut lib, mut report) = Library::from_plans(good, target);
+        // A verified plan whose strategy source is at hand must also match it.
+        for (path, id, source) in sources {
+            let Some(plan) = lib.plans.get(&id) else { continue };
+            if !source.is_file() {
                 continue;
             }
-            good.push((path, plan));
+            if let Err(stale) = drape_compiler::check_plan_fresh(plan, target) {
+                lib.plans.remove(&id);
+                report.loaded.retain(|l| *l != id);
+                bad.push((path, Some(id), Some("E0505"), format!("E0505: {stale}")));
+            }
         }
-        let (mut lib, mut report) = Library::from_plans(good, target);
         let verified = std::mem::take(&mut report.rejected);
         for (path, id, code, reason) in bad {
             lib.refuse(&mut report, path, id, code, reason);

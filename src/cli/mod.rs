@@ -63,7 +63,13 @@ pub(crate) fn fail(
     file: Option<&std::path::Path>,
     message: impl std::fmt::Display,
 ) -> Exit {
-    let message = clip(&message.to_string(), 4000);
+    let mut message = clip(&message.to_string(), 4000);
+    if let Some(c) = code
+        && !message.contains(c)
+    {
+        // The code in the human text too: `drape explain E0503` says what to do.
+        message = format!("{c}: {message}");
+    }
     eprintln!("error: {message}");
     match format {
         Format::Json => {

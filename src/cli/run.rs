@@ -334,6 +334,9 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
         Err(e) => return usage(format, e),
     };
     if args.backend == Backend::Csv {
+        for r in &load.rejected {
+            eprintln!("warning: refused {}: {}", r.path.display(), super::clip(&r.reason, 2000));
+        }
         return run_csv(&args, &lib, &target, trace, &path, format);
     }
     // The simulated lift uses the arm the library's strategy for the true pair starts with (the

@@ -291,10 +291,7 @@ pub fn run(args: SimArgs, format: Format) -> Exit {
     let workcell = match &args.workcell {
         Some(path) => match Workcell::load(path) {
             Ok(w) => w,
-            Err(e) => {
-                eprintln!("error: {e}");
-                return Exit::Usage;
-            }
+            Err(e) => return super::fail(format, Exit::Usage, None, Some(path), e),
         },
         None => Workcell::default_lab(),
     };
