@@ -127,6 +127,15 @@ fn generate(tmp: &Path) {
     std::fs::create_dir_all(tmp.join("dangling-library/towel")).unwrap();
     std::fs::copy(repo().join("strategies/common.drape"), tmp.join("dangling-library/common.drape")).unwrap();
     std::os::unix::fs::symlink("/nonexistent/3.drape", tmp.join("dangling-library/towel/3.drape")).unwrap();
+    // Names of 5 MB.
+    let long = "x".repeat(5_000_000);
+    write(
+        &tmp.join("long-name.drape"),
+        format!(
+            "home left = (75 cm, 60 cm, 5 cm) pointing down\nstrategy towel/3 {{\n    start right holds at {long}\n    release right\n}}\n"
+        ),
+    );
+    write(&tmp.join("long-shape.drape"), format!("strategy {long}/3 {{\n}}\n"));
     // A plan file nested 20,000 deep.
     let deep = format!("(schema: 2, header: {}{})", "[".repeat(20_000), "]".repeat(20_000));
     write(&tmp.join("deep.plan.ron"), &deep);
@@ -235,6 +244,13 @@ fn the_bad_input_corpus() {
             all.extend(args.iter().cloned());
             let (code, out, err) = drape(&all, Duration::from_secs(120));
             let text = format!("{out}{err}");
+            if text.len() > 100_000 {
+                failures.push(format!(
+                    "drape {}: {} bytes of output (a long input echoed?)",
+                    all.join(" "),
+                    text.len()
+                ));
+            }
             let shown = if text.len() > 3000 { format!("{}...", &text[..3000]) } else { text.clone() };
             if code != exit {
                 failures.push(format!("drape {}: exit {code}, expected {exit}\n{shown}", all.join(" ")));

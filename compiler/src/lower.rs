@@ -822,8 +822,8 @@ fn cyclic_routines(db: &Db) -> HashSet<DeclId> {
             if *e < succ.len() {
                 let w = succ[*e];
                 *e += 1;
-                if !index.contains_key(&w) {
-                    index.insert(w, next);
+                if let std::collections::hash_map::Entry::Vacant(slot) = index.entry(w) {
+                    slot.insert(next);
                     low.insert(w, next);
                     next += 1;
                     stack.push(w);

@@ -332,6 +332,22 @@ pub enum Envelope {
     },
 }
 
+impl std::fmt::Display for Envelope {
+    /// `a sphere of radius 5 cm`, `a box of +-(4, 4, 7) cm`: for people, not Debug.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let cm = |m: f64| {
+            let v = (m * 1000.0).round() / 10.0;
+            if v.is_finite() && v.abs() < 1e6 { format!("{v}") } else { format!("{:.3e}", m * 100.0) }
+        };
+        match *self {
+            Envelope::Sphere { radius } => write!(f, "a sphere of radius {} cm", cm(radius)),
+            Envelope::Box { half_extents: [x, y, z] } => {
+                write!(f, "a box of +-({}, {}, {}) cm", cm(x), cm(y), cm(z))
+            }
+        }
+    }
+}
+
 impl Envelope {
     /// Whether correction `c` (metres, base axes) is inside.
     pub fn contains(&self, c: [f64; 3]) -> bool {

@@ -320,7 +320,7 @@ pub fn parse(text: &str, file: FileId) -> (Vec<Row>, Vec<Diagnostic>) {
         let mut pose = |p: usize, q: usize, arm: &str| -> Option<Pose> {
             let quat = [nums[q], nums[q + 1], nums[q + 2], nums[q + 3]];
             let len = quat.iter().map(|x| x * x).sum::<f64>().sqrt();
-            if !(len >= 1e-9) {
+            if len.is_nan() || len < 1e-9 {
                 diags.push(
                     Diagnostic::new(Code::MalformedThesisCsv, format!("the {arm} quaternion is zero"))
                         .with_primary(file, span, "no orientation")

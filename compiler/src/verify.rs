@@ -30,6 +30,9 @@
 //! runtime's executor requires. Every [`PlanFault`] names the step, action, waypoint, arm and
 //! joint and the numbers found and allowed; the fix is always to recompile.
 
+// `!(x <= limit)` on purpose throughout: a NaN must fail every check.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use std::collections::HashSet;
 use std::fmt;
 use std::ops::Deref;
@@ -892,9 +895,9 @@ impl<'a> Verifier<'a> {
         }
         if t.arms() != [s.arm] {
             problems.push(format!(
-                "it is shifted by fine-tune slot {slot} of the {} arm but moves {:?}",
+                "it is shifted by fine-tune slot {slot} of the {} arm but moves {}",
                 s.arm,
-                t.arms()
+                t.arms().iter().map(|a| a.to_string()).collect::<Vec<_>>().join(" and ")
             ));
         }
         for p in problems {
@@ -1401,7 +1404,7 @@ impl<'a> Verifier<'a> {
             .actions
             .iter()
             .position(|a| matches!(a, Action::Gripper { arm, command: GripperCommand::Close } if *arm == slot.arm))?;
-        let before = tagged.iter().filter(|p| p.step == slot.step && p.action < close).last()?;
+        let before = tagged.iter().rev().find(|p| p.step == slot.step && p.action < close)?;
         before.trajectory.points.last()?.arm(slot.arm).map(|p| p.pose.position)
     }
 }

@@ -96,7 +96,7 @@ pub enum FineTuneError {
     },
     /// The correction is outside the verified envelope.
     #[error(
-        "fine-tune slot {slot}: correction ({:+.3}, {:+.3}, {:+.3}) m is outside the verified envelope {envelope:?}; refused (widen the strategy's `fine_tune` max and recompile, or re-grasp)",
+        "fine-tune slot {slot}: correction ({:+.3}, {:+.3}, {:+.3}) m is outside the verified envelope ({envelope}); refused (widen the strategy's `fine_tune` max and recompile, or re-grasp)",
         correction[0], correction[1], correction[2]
     )]
     OutsideEnvelope {

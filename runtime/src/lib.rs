@@ -20,4 +20,4 @@ pub use backend::{BackendError, DepthFrame, GripperState, RobotBackend, RobotSta
 pub use binding::{Binding, Gates, Refusal, bind};
 pub use executor::{Execution, Executor, ExecutorOptions, FineTuneMode, Outcome};
 pub use library::{Fingerprint, Library, LoadReport};
-pub use trace::{Record, TraceWriter, read_trace};
+pub use trace::{Record, TraceWriter, parse_trace, read_trace};

@@ -230,6 +230,11 @@ pub struct Trace {
 pub fn read_trace(path: &Path) -> Result<Trace, TraceError> {
     let bytes = drape_core::read_input(path, drape_core::DATA_INPUT_LIMIT)
         .map_err(|source| TraceError::Io { path: path.to_path_buf(), source })?;
+    parse_trace(&bytes, path)
+}
+
+/// [`read_trace`] of bytes already read; `path` is only used in messages.
+pub fn parse_trace(bytes: &[u8], path: &Path) -> Result<Trace, TraceError> {
     let mut lines = Vec::new();
     let mut truncated = None;
     let parts: Vec<&[u8]> = bytes.split(|b| *b == b'\n').collect();

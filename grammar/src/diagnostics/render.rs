@@ -51,6 +51,33 @@ impl HumanRenderer {
     }
 }
 
+/// The longest message, label or help text a renderer prints, characters (a 5 MB name in a
+/// message is cut, not echoed).
+pub const MAX_TEXT: usize = 400;
+
+/// The longest source line a snippet shows, bytes; a longer one is named by its place instead.
+pub const MAX_SNIPPET_LINE: usize = 1000;
+
+/// `text` cut to [`MAX_TEXT`] characters (with how much was cut).
+pub fn clip_text(text: &str) -> String {
+    let n = text.chars().count();
+    if n <= MAX_TEXT {
+        return text.to_string();
+    }
+    let head: String = text.chars().take(MAX_TEXT).collect();
+    format!("{head}... ({} more characters)", n - MAX_TEXT)
+}
+
+/// Whether the line holding `l` is too long to draw.
+fn too_long(l: &Label, sources: &SourceMap) -> Option<usize> {
+    let text = sources.get(l.file)?.text().as_bytes();
+    let at = l.span.start.min(text.len());
+    let start = text[..at].iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1);
+    let end = text[at..].iter().position(|b| *b == b'\n').map_or(text.len(), |i| at + i);
+    let len = (end - start).max(l.span.end.saturating_sub(l.span.start));
+    (len > MAX_SNIPPET_LINE).then_some(len)
+}
+
 /// A [`Diagnostic`] as miette sees it: labels in the primary file are drawn together, labels in
 /// other files become related notes with their own snippet.
 struct View {
@@ -69,27 +96,40 @@ impl View {
             Severity::Error => miette::Severity::Error,
             Severity::Warning => miette::Severity::Warning,
         };
-        let mut help = d.help.clone().unwrap_or_default();
+        let mut help = clip_text(&d.help.clone().unwrap_or_default());
         for note in &d.notes {
             if !help.is_empty() {
                 help.push('\n');
             }
             help.push_str("note: ");
-            help.push_str(note);
+            help.push_str(&clip_text(note));
         }
-        let primary_file = d.primary.as_ref().map(|l| l.file);
+        let mut primary_file = d.primary.as_ref().map(|l| l.file);
         let mut labels = Vec::new();
         let mut related = Vec::new();
-        if let Some(p) = &d.primary {
+        // A snippet of a line megabytes long would echo it whole: name the place instead.
+        if let Some(p) = &d.primary
+            && let Some(len) = too_long(p, sources)
+        {
+            let place = sources
+                .location(p.file, p.span)
+                .map_or_else(String::new, |l| format!(" at {}:{}:{}", l.file, l.line, l.column));
+            if !help.is_empty() {
+                help.push('\n');
+            }
+            help.push_str(&format!("note: {place} (the line is {len} characters long and is not shown)"));
+            primary_file = None;
+        }
+        if let (Some(p), Some(_)) = (&d.primary, primary_file) {
             labels.push(LabeledSpan::new_primary_with_span(label_text(p), clamp(p, sources)));
         }
-        for s in &d.secondary {
+        for s in d.secondary.iter().filter(|s| too_long(s, sources).is_none()) {
             if Some(s.file) == primary_file {
                 labels.push(LabeledSpan::new_with_span(label_text(s), clamp(s, sources)));
             } else {
                 related.push(View {
                     code: String::new(),
-                    message: s.message.clone(),
+                    message: clip_text(&s.message),
                     severity: miette::Severity::Advice,
                     help: None,
                     source: source(sources, s.file),
@@ -100,7 +140,7 @@ impl View {
         }
         View {
             code: format!("{} ({})", d.code.id(), d.code.name()),
-            message: d.message.clone(),
+            message: clip_text(&d.message),
             severity,
             help: (!help.is_empty()).then_some(help),
             source: primary_file.and_then(|f| source(sources, f)),
@@ -111,7 +151,7 @@ impl View {
 }
 
 fn label_text(l: &Label) -> Option<String> {
-    (!l.message.is_empty()).then(|| l.message.clone())
+    (!l.message.is_empty()).then(|| clip_text(&l.message))
 }
 
 /// The label's span, kept inside its file so that miette never reads out of bounds.
@@ -214,13 +254,13 @@ pub fn json_report(diagnostics: &[Diagnostic], sources: &SourceMap, files: usize
             JsonDiagnostic {
                 code: d.code.id().to_string(),
                 severity: d.severity().as_str().to_string(),
-                message: d.message.clone(),
+                message: clip_text(&d.message),
                 file: loc.as_ref().map(|l| l.file.clone()),
                 line: loc.as_ref().map(|l| l.line),
                 column: loc.as_ref().map(|l| l.column),
                 end_line: loc.as_ref().map(|l| l.end_line),
                 end_column: loc.as_ref().map(|l| l.end_column),
-                help: full_help(d),
+                help: full_help(d).map(|h| clip_text(&h)),
             }
         })
         .collect();
@@ -242,10 +282,10 @@ pub fn github_annotation(d: &Diagnostic, sources: &SourceMap) -> String {
         props.push(format!("endColumn={}", loc.end_column));
     }
     props.push(format!("title={}", escape_property(&format!("{} {}", d.code.id(), d.code.name()))));
-    let mut text = d.message.clone();
+    let mut text = clip_text(&d.message);
     if let Some(help) = full_help(d) {
         text.push_str("\nhelp: ");
-        text.push_str(&help);
+        text.push_str(&clip_text(&help));
     }
     format!("::{kind} {}::{}", props.join(","), escape_data(&text))
 }
