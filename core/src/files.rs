@@ -171,8 +171,12 @@ mod tests {
         assert!(fs::symlink_metadata(&link).unwrap().file_type().is_symlink(), "the link stays a link");
         assert_eq!(fs::read(&target).unwrap(), b"new");
         assert_eq!(fs::metadata(&target).unwrap().permissions().mode() & 0o777, 0o640);
-        let e = write_atomic(Path::new("/dev/null"), b"x").unwrap_err();
-        assert!(e.to_string().contains("not a regular file"), "{e}");
+        let fifo = dir.path().join("fifo.drape");
+        if std::process::Command::new("mkfifo").arg(&fifo).status().is_ok_and(|s| s.success()) {
+            let e = write_atomic(&fifo, b"x").unwrap_err();
+            assert!(e.to_string().contains("not a regular file"), "{e}");
+            assert!(!fs::metadata(&fifo).unwrap().is_file(), "the FIFO is still a FIFO");
+        }
         assert!(write_atomic(dir.path(), b"x").is_err());
     }
 

@@ -123,7 +123,8 @@ fn run(plan: &Plan, robot: &Robot, cell: &Workcell, mock: &mut Mock) -> (Executi
     let opts = ExecutorOptions::default();
     let verified = support::verified(plan.clone());
     let exec = Executor::new(&verified, robot, cell, opts).run(mock, &mut trace);
-    let records = read_trace(&path).unwrap().lines.into_iter().map(|l| l.record).collect();
+    // A run refused before its first record leaves an empty file, which is not a trace.
+    let records = read_trace(&path).map(|t| t.lines.into_iter().map(|l| l.record).collect()).unwrap_or_default();
     (exec, records)
 }
 

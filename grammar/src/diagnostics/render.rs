@@ -53,7 +53,7 @@ impl HumanRenderer {
 
 /// The longest message, label or help text a renderer prints, characters (a 5 MB name in a
 /// message is cut, not echoed).
-pub const MAX_TEXT: usize = 400;
+pub const MAX_TEXT: usize = 2000;
 
 /// The longest source line a snippet shows, bytes; a longer one is named by its place instead.
 pub const MAX_SNIPPET_LINE: usize = 1000;
