@@ -2,10 +2,10 @@
 //!
 //! - even: the rest is a plan file (RON); reading it and verifying it never panics, and its
 //!   refusal renders;
-//! - odd: the rest is a list of edits of towel/3's real compiled plan (a number index and a value,
-//!   10 bytes each; the last byte's low bit says whether the digest is recomputed). An edited plan
-//!   with its old digest is always refused; one that is accepted changed nothing but numbers
-//!   the verifier holds within its tolerances.
+//! - odd: the rest is a list of edits of a real compiled plan (a small strategy with a fine-tuned
+//!   grasp, so that one verification is quick; a number index and a value, 10 bytes each; the
+//!   last byte's low bit says whether the digest is recomputed). An edited plan with its old
+//!   digest is always refused.
 #![no_main]
 
 use std::path::Path;
@@ -15,24 +15,32 @@ use drape_compiler::plan::Plan;
 use drape_compiler::{BackendOptions, Options, Target};
 use libfuzzer_sys::fuzz_target;
 
-const COMMON: &str = include_str!("../../strategies/common.drape");
-const TOWEL3: &str = include_str!("../../strategies/towel/3.drape");
+/// One fine-tuned grasp (a 2 cm envelope: 33 verified samples), a release, a move, a release.
+const STRATEGY: &str = "home left = (75 cm, 60 cm, 5 cm) pointing down
+strategy towel/3 {
+    start right holds at (55 cm, 1 cm, 40 cm) pointing down
+    grasp left at (60 cm, 20 cm, -10 cm) pointing down fine_tune search 2 cm
+    release right
+    move left to (60 cm, 20 cm, -21 cm)
+    release left
+}
+";
 
 fn target() -> &'static Target {
     static T: OnceLock<Target> = OnceLock::new();
     T.get_or_init(Target::builtin)
 }
 
-/// towel/3 compiled against the built-in target, and the JSON pointers of its numbers.
+/// [`STRATEGY`] compiled against the built-in target, and the JSON pointers of its numbers.
 fn compiled() -> &'static (Plan, Vec<String>) {
     static P: OnceLock<(Plan, Vec<String>)> = OnceLock::new();
     P.get_or_init(|| {
         let mut files = drape_compiler::MemoryLoader::new();
-        files.insert("lib/common.drape", COMMON).insert("lib/towel/3.drape", TOWEL3);
+        files.insert("lib/towel/3.drape", STRATEGY);
         let options = Options { workcell: Some(target().workcell.clone()), ..Options::default() };
         let report = drape_compiler::check_with(&files, &["lib".into()], &options);
         let c = drape_compiler::compile_report(report, &options, target(), 0.0);
-        let plan = c.plans.into_iter().next().expect("towel/3 compiles");
+        let plan = c.plans.into_iter().next().expect("the strategy compiles");
         let mut pointers = Vec::new();
         fn walk(v: &serde_json::Value, at: String, out: &mut Vec<String>) {
             match v {
