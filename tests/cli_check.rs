@@ -123,7 +123,8 @@ fn require_complete_lists_the_missing_pairs() {
     }
     let cell = std::fs::read_to_string(lib.join("workcell.ron")).unwrap();
     let robot = repo().join("robot/baxter.ron");
-    std::fs::write(lib.join("workcell.ron"), cell.replace("../robot/baxter.ron", &robot.display().to_string())).unwrap();
+    std::fs::write(lib.join("workcell.ron"), cell.replace("../robot/baxter.ron", &robot.display().to_string()))
+        .unwrap();
     let o = drape(&["check", "--no-kinematics", "--require-complete", "--format", "json", "lib"], dir.path());
     assert_eq!(code(&o), 1);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();

@@ -106,6 +106,9 @@ fn refusals_and_bad_options_move_nothing() {
     for f in ["common.drape", "workcell.ron", "towel/3.drape"] {
         std::fs::copy(repo().join("strategies").join(f), lib.join(f)).unwrap();
     }
+    // The robot description the workcell names (`../robot/baxter.ron`).
+    std::fs::create_dir_all(dir.path().join("robot")).unwrap();
+    std::fs::copy(repo().join("robot/baxter.ron"), dir.path().join("robot/baxter.ron")).unwrap();
     let o = drape(&[
         "run",
         "--format",
@@ -180,9 +183,23 @@ fn a_run_killed_mid_way_leaves_a_trace_that_parses_up_to_its_last_record() {
 
 #[test]
 fn the_csv_backend_writes_what_drape_export_csv_writes_for_the_same_plan() {
+    // towel/3 of the library without its `wait`s (the CSV backend writes a hold row for each):
+    // the commands sent are then the plan's, row for row.
     let dir = tempfile::tempdir().unwrap();
+    let lib = dir.path().join("lib");
+    std::fs::create_dir_all(lib.join("towel")).unwrap();
+    std::fs::create_dir_all(dir.path().join("robot")).unwrap();
+    std::fs::copy(repo().join("robot/baxter.ron"), dir.path().join("robot/baxter.ron")).unwrap();
+    for f in ["workcell.ron", "towel/3.drape"] {
+        std::fs::copy(repo().join("strategies").join(f), lib.join(f)).unwrap();
+    }
+    let common = std::fs::read_to_string(repo().join("strategies/common.drape")).unwrap();
+    assert!(common.contains("    wait 3 s\n"));
+    std::fs::write(lib.join("common.drape"), common.replace("    wait 3 s\n", "")).unwrap();
+    let cell = lib.join("workcell.ron");
     let plans = dir.path().join("plans");
-    let o = drape(&["compile", "-o", plans.to_str().unwrap(), "strategies"]);
+    let o =
+        drape(&["compile", "--workcell", cell.to_str().unwrap(), "-o", plans.to_str().unwrap(), lib.to_str().unwrap()]);
     assert_eq!(code(&o), 0, "{}", text(&o));
     let exported = dir.path().join("export.csv");
     let plan = plans.join("towel-3.plan.ron");
@@ -196,6 +213,8 @@ fn the_csv_backend_writes_what_drape_export_csv_writes_for_the_same_plan() {
         "csv",
         "--plans",
         plans.to_str().unwrap(),
+        "--workcell",
+        cell.to_str().unwrap(),
         "--out",
         ran.to_str().unwrap(),
         "--trace",
@@ -210,7 +229,6 @@ fn the_csv_backend_writes_what_drape_export_csv_writes_for_the_same_plan() {
         (Some("csv"), Some("none"), Some("completed"))
     );
     assert!(v["coverage_before"].is_null());
-    // towel/3 has no `wait`: the commands sent are the plan's, row for row.
     assert_eq!(std::fs::read_to_string(&ran).unwrap(), std::fs::read_to_string(&exported).unwrap());
     let show = text(&drape(&["trace", "show", trace.to_str().unwrap()]));
     assert!(show.contains("grasps are not verified") && show.contains("designed point"), "{show}");

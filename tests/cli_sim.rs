@@ -170,6 +170,11 @@ fn design_drafts_strategies_that_check() {
     for f in ["common.drape", "workcell.ron"] {
         std::fs::copy(repo.join(f), lib.join(f)).unwrap();
     }
+    // The robot description the workcell names, wherever the copy is.
+    let robot = repo.join("../robot/baxter.ron").canonicalize().unwrap();
+    let cell = std::fs::read_to_string(lib.join("workcell.ron")).unwrap();
+    std::fs::write(lib.join("workcell.ron"), cell.replace("../robot/baxter.ron", &robot.display().to_string()))
+        .unwrap();
     let json = lib.join("drafts.json");
     // The library's own draft of towel/9 (the four instances, seed 1): deterministic.
     let (code, stdout, stderr) =
@@ -196,7 +201,7 @@ fn design_drafts_strategies_that_check() {
     assert_eq!(code, 0, "{stderr}");
     assert!(stdout.contains("towel/9.drape"), "{stdout}");
     let text = std::fs::read_to_string(lib.join("towel/9.drape")).unwrap();
-    assert!(text.contains("strategy towel/9 {") && text.contains("do lay_flat"), "{text}");
+    assert!(text.contains("strategy towel/9 {") && text.contains("do lay_down"), "{text}");
     assert!(text.lines().all(|l| l.len() <= 100), "{text}");
     let (code, _, stderr) = drape(&["check", lib_arg]);
     assert_eq!(code, 0, "the draft passes the kinematic check:\n{stderr}\n{text}");

@@ -44,7 +44,7 @@ fn generated_library() -> (MemoryLoader, usize, usize) {
             let dz = 30 + 2 * n + i;
             let text = format!(
                 "//! {shape}, known configuration {n} (generated for the benchmark).\n\n\
-                 use common::{{lift, reach, clear, nearest, lay_flat}}\n\n\
+                 use common::{{lift, reach, clear, nearest, lay_down}}\n\n\
                  /// Grasp the lowest point, regrasp, level, stretch and lay flat.\n\
                  strategy {shape}/{n} {{\n\
                  \x20   start right holds at lift\n\
@@ -58,7 +58,7 @@ fn generated_library() -> (MemoryLoader, usize, usize) {
                  \x20   move right to left + (0, -25 cm, 0) pointing down\n\
                  \x20   wait 200 ms\n\
                  \x20   stretch to 50 cm along y at 5 cm/s\n\
-                 \x20   do lay_flat\n\
+                 \x20   do lay_down\n\
                  }}\n"
             );
             lines += text.lines().count();

@@ -17,6 +17,10 @@
 //!   that arm are collision-free, sampled every [`BackendOptions::collision_step`];
 //! - segments whose joint speed would exceed the plan's velocity limits are slowed down.
 //!
+//! Only corrections the plan allows are tried at all ([`within_proof`]): inside the compiled
+//! envelope, or for a grasp inside its search region (which the plan verifier holds to
+//! [`crate::bounds::MAX_SEARCH_RADIUS`]).
+//!
 //! Only a correction that passes every check yields trajectories; anything else is a
 //! [`CorrectionRefused`] that names the waypoint and the reason.
 
@@ -84,7 +88,7 @@ fn next_motion(plan: &Plan, after: (usize, usize), arm: Arm) -> Option<&Trajecto
 
 /// How much of the correction each waypoint of `t` takes: all of it, or with `ramp` in proportion
 /// to the distance the arm has travelled along `t` (0 at its start, 1 at its end).
-fn ramp_fractions(t: &Trajectory, arm: Arm, ramp: bool) -> Vec<f64> {
+pub(crate) fn ramp_fractions(t: &Trajectory, arm: Arm, ramp: bool) -> Vec<f64> {
     if !ramp {
         return vec![1.0; t.points.len()];
     }
@@ -209,6 +213,16 @@ impl Checker<'_> {
     }
 }
 
+/// Whether `correction` is one the plan allows at all: inside the envelope the compiler verified,
+/// or, for a grasp, a point of the search region (plus the offset); a span's separation is held
+/// to its envelope, its whole range verified at compile time. Nothing else is even tried.
+pub fn within_proof(slot: &FineTuneSlot, correction: [f64; 3]) -> bool {
+    if slot.envelope.contains(correction) {
+        return true;
+    }
+    !slot.ramp && slot.search.contains(std::array::from_fn(|i| correction[i] - slot.offset[i]))
+}
+
 /// Shifts slot `slot_id`'s tagged trajectories of `plan` by `correction`, re-solves them by IK and
 /// runs the back end's checks on them, with the slot's arm starting at `current` and the other arm
 /// at `other` (their real joints). See the module docs.
@@ -226,6 +240,15 @@ pub fn verify_correction(
     let slot = plan.fine_tune_slots.get(slot_id).ok_or_else(|| bad("the plan", "no such slot".into()))?;
     if !correction.iter().all(|c| c.is_finite()) {
         return Err(bad("the correction", "it is not finite".into()));
+    }
+    if !within_proof(slot, correction) {
+        return Err(bad(
+            "the correction",
+            format!(
+                "it is outside both the compiled envelope ({}) and the search region ({}, offset included) the plan allows",
+                slot.envelope, slot.search
+            ),
+        ));
     }
     let places = tagged(plan, slot_id);
     let trajectories: Vec<&Trajectory> = places

@@ -1,6 +1,8 @@
-//! The shared definitions agree with the thesis authors' real strategies (`../shared`): the lift
+//! The shared definitions agree with the thesis authors' real strategies (`../shared`): the `lift`
 //! pose and the free arm's home are where their CSVs put the grippers at the start, and the
-//! lowest targets of their lay-down sit just above our table.
+//! lowest targets of their lay-down sit just above our table. (The library itself presents
+//! garments higher, at `present`: hanging from a corner, long garments reach the table from the
+//! authors' lift.)
 
 use std::path::{Path, PathBuf};
 
@@ -33,13 +35,25 @@ fn lift_home_and_lay_down_match_the_authors_strategies() {
         println!("skipped: ../shared not found");
         return;
     };
-    let report = check(&[Path::new(env!("CARGO_MANIFEST_DIR")).join("../strategies")], &Options::default());
+    let library = Path::new(env!("CARGO_MANIFEST_DIR")).join("../strategies");
+    let report = check(std::slice::from_ref(&library), &Options::default());
     assert!(!report.has_errors(), "{:?}", report.diagnostics);
     let towel = report.strategies.iter().find(|s| s.id.to_string() == "towel/3").expect("towel/3");
+    // A strategy that starts at the library's `lift` pose, beside the real `common.drape`.
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::copy(library.join("common.drape"), dir.path().join("common.drape")).unwrap();
+    std::fs::create_dir(dir.path().join("towel")).unwrap();
+    std::fs::write(
+        dir.path().join("towel/3.drape"),
+        "use common::{lift}\nstrategy towel/3 {\n    start right holds at lift\n    move right to (55 cm, 1 cm, -19 cm) pointing down\n    release right\n}\n",
+    )
+    .unwrap();
+    let lifted = check(&[dir.path().to_path_buf()], &Options::default());
+    let at_lift = lifted.strategies.iter().find(|s| s.id.to_string() == "towel/3").expect("the lift strategy checks");
     for shape in ["towel", "tshirt"] {
         let start = rows(&shared.join(format!("thesis-data/strategies/{shape}/designing_stage_1.csv")));
         let (right, left) = start[0];
-        let ours = towel.start.poses;
+        let ours = at_lift.start.poses;
         let dist = |a: [f64; 3], b: [f64; 3]| a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
         assert!(dist(ours.right.position, right) < 0.01, "lift {:?} vs the authors' {right:?}", ours.right.position);
         assert!(dist(ours.left.position, left) < 0.01, "left home {:?} vs the authors' {left:?}", ours.left.position);

@@ -34,7 +34,7 @@ pub enum Item {
     Decl(Decl),
 }
 
-/// `use common::{lift, lay_flat}`: `path` = `["common"]`; `use lib::common` has no names and only
+/// `use common::{lift, lay_down}`: `path` = `["common"]`; `use lib::common` has no names and only
 /// brings the module's `home` and `garment` declarations in.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Use {

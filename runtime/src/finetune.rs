@@ -88,7 +88,7 @@ pub enum FineTuneError {
     /// No garment point within the slot's search region.
     #[error(
         "fine-tune slot {slot} ({arm} grasp at ({:.3}, {:.3}, {:.3})): no garment point within {} around the designed point (the nearest is {}; {garment} of {cloud} cloud points kept as garment); the garment is not where the strategy expects it",
-        designed[0], designed[1], designed[2], region.describe(), nearest.map_or("none".to_string(), |d| format!("{d:.3} m away"))
+        designed[0], designed[1], designed[2], region, nearest.map_or("none".to_string(), |d| format!("{d:.3} m away"))
     )]
     NoGarment {
         /// The slot.
@@ -108,8 +108,8 @@ pub enum FineTuneError {
     },
     /// The correction is outside the verified envelope.
     #[error(
-        "fine-tune slot {slot}: correction ({:+.3}, {:+.3}, {:+.3}) m is outside the verified envelope ({}); refused (widen the strategy's `fine_tune` max and recompile, or re-grasp)",
-        correction[0], correction[1], correction[2], envelope.describe()
+        "fine-tune slot {slot}: correction ({:+.3}, {:+.3}, {:+.3}) m is outside the verified envelope ({envelope}); refused (widen the strategy's `fine_tune` max and recompile, or re-grasp)",
+        correction[0], correction[1], correction[2]
     )]
     OutsideEnvelope {
         /// The slot.

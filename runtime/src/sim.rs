@@ -309,14 +309,15 @@ impl SimBackend {
         self.dropped
     }
 
-    /// The check with the most of the garment off the table, held or not.
+    /// The check with the most of the garment off the table, held or not (of equals, the one with
+    /// the most of it on the floor).
     pub fn worst_placement(&self) -> Option<Placement> {
         self.worst
     }
 
     fn check_drop(&mut self) {
         let p = self.world.placement();
-        if self.worst.is_none_or(|w| p.below_table > w.below_table) {
+        if self.worst.is_none_or(|w| (p.below_table, p.on_floor) > (w.below_table, w.on_floor)) {
             self.worst = Some(p);
         }
         if self.dropped.is_none() && p.dropped() {

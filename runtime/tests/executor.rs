@@ -121,8 +121,10 @@ fn run(plan: &Plan, robot: &Robot, cell: &Workcell, mock: &mut Mock) -> (Executi
     let path = dir.path().join("t.jsonl");
     let mut trace = TraceWriter::create(&path).unwrap();
     let opts = ExecutorOptions::default();
-    let exec = Executor::new(plan, robot, cell, opts).run(mock, &mut trace);
-    let records = read_trace(&path).unwrap().lines.into_iter().map(|l| l.record).collect();
+    let verified = support::verified(plan.clone());
+    let exec = Executor::new(&verified, robot, cell, opts).run(mock, &mut trace);
+    // A run refused before its first record leaves an empty file, which is not a trace.
+    let records = read_trace(&path).map(|t| t.lines.into_iter().map(|l| l.record).collect()).unwrap_or_default();
     (exec, records)
 }
 
@@ -184,7 +186,8 @@ fn a_correction_that_fails_the_run_time_checks_is_refused_and_nothing_moves() {
     // the robot's head and the grippers within their clearance; the run-time verification
     // refuses it before the arm moves.
     let (robot, cell, mut plan) = setup(Envelope::Sphere { radius: 0.03 }, [0.0; 3]);
-    plan.fine_tune_slots[0].search = Envelope::Sphere { radius: 1.0 };
+    plan.fine_tune_slots[0].search = Envelope::Box { half_extents: [0.3, 0.3, 0.5] };
+    plan.seal();
     let right = robot.arm(Arm::Right).fk(&plan.start.joints.right).translation.vector;
     let patch: Vec<[f64; 3]> = (0..5)
         .flat_map(|i| (0..5).map(move |j| [right.x + 0.002 * i as f64, right.y + 0.06, right.z - 0.002 * j as f64]))
@@ -286,7 +289,7 @@ fn models_configuration(spread: &[(StrategyId, f64)]) -> ConfigurationEvidence {
 #[test]
 fn gates_refuse_unknown_shapes_low_confidence_and_missing_strategies() {
     let (_, _, plan) = setup(Envelope::Sphere { radius: 0.02 }, [0.0; 3]);
-    let (lib, report) = Library::from_plans([("p".into(), plan.clone())], &support::fingerprint());
+    let (lib, report) = Library::from_plans([("p".into(), plan.clone())], &support::target());
     assert_eq!(report.loaded, [towel3()]);
     assert_eq!(report.missing.len(), 49);
     let gates = Gates::default();
@@ -347,12 +350,13 @@ fn stale_and_corrupt_plans_are_refused_by_the_library() {
     let dir = tempfile::tempdir().unwrap();
     plan.save(&dir.path().join("towel-3.plan.ron")).unwrap();
     std::fs::write(dir.path().join("towel-4.plan.ron"), "(schema: 1, header: (").unwrap();
-    let (lib, report) = Library::load_dir(dir.path(), &support::fingerprint()).unwrap();
+    let (lib, report) = Library::load_dir(dir.path(), &support::target()).unwrap();
     assert_eq!(lib.len(), 1);
     assert_eq!(report.rejected.len(), 1);
     assert!(report.rejected[0].reason.contains("corrupt"), "{report}");
-    let other = drape_runtime::Fingerprint { robot: "another robot".into(), ..support::fingerprint() };
+    let mut other = support::target();
+    other.robot_hash = "another robot".into();
     let (lib, report) = Library::load_dir(dir.path(), &other).unwrap();
     assert!(lib.is_empty());
-    assert!(report.to_string().contains("stale: the robot description changed"), "{report}");
+    assert!(report.to_string().contains("E0505") && report.to_string().contains("robot description"), "{report}");
 }

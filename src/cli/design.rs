@@ -50,8 +50,7 @@ impl Loader for Overlay {
 }
 
 /// Checks `d` in the library at `dir` (as `<dir>/<shape>/<n>.drape`, with the library's modules),
-/// trying [`Variant`]s (narrower fine-tune envelopes, higher grasps, shorter stretches, grasps from
-/// above) until one passes the full check, and writes that one. A draft that fails with every
+/// trying [`Variant`]s (narrower fine-tune envelopes, higher grasps, grasps from above) until one passes the full check, and writes that one. A draft that fails with every
 /// variant is written (with the first) only when `keep_failing`: a library must pass
 /// `drape check`, and a strategy already there stays as it was.
 pub fn write_checked(d: &Draft, dir: &Path, target: &Target, keep_failing: bool) -> std::io::Result<Written> {
@@ -101,11 +100,6 @@ const HOLD_MAX_Z: f64 = 0.50;
 /// (z = -0.235 m), where a long garment that rests on the table still hangs free, up to where a
 /// horizontal forearm clears the table.
 const GRASP_MIN_Z: [f64; 3] = [-0.17, -0.14, -0.11];
-/// How much of the flat span between the second and third corners the stretch tries to open.
-const STRETCH: [f64; 3] = [0.9, 0.75, 0.6];
-/// The widest stretch drafted, metres: below every garment's `max_stretch` in
-/// strategies/common.drape (a shirt's sleeve ends are 1.6 m apart, more than Baxter spans).
-const STRETCH_MAX: f64 = 0.70;
 
 /// Centimetres, rounded, as drape writes them (`0` for nothing).
 fn cm(v: f64) -> String {
@@ -140,22 +134,17 @@ pub struct Variant {
     pub cap: f64,
     /// Lowest grasp target, metres.
     pub min_z: f64,
-    /// Fraction of the flat span stretched.
-    pub stretch: f64,
 }
 
 impl Variant {
     /// The first variant tried.
-    pub const FIRST: Variant =
-        Variant { approach: Approach::Side, cap: ENVELOPE_CAPS[0], min_z: GRASP_MIN_Z[0], stretch: STRETCH[0] };
+    pub const FIRST: Variant = Variant { approach: Approach::Side, cap: ENVELOPE_CAPS[0], min_z: GRASP_MIN_Z[0] };
 
     fn all() -> impl Iterator<Item = Variant> {
         [Approach::Side, Approach::Above].into_iter().flat_map(|approach| {
-            GRASP_MIN_Z.into_iter().flat_map(move |min_z| {
-                STRETCH.into_iter().flat_map(move |stretch| {
-                    ENVELOPE_CAPS.into_iter().map(move |cap| Variant { approach, cap, min_z, stretch })
-                })
-            })
+            GRASP_MIN_Z
+                .into_iter()
+                .flat_map(move |min_z| ENVELOPE_CAPS.into_iter().map(move |cap| Variant { approach, cap, min_z }))
         })
     }
 }
@@ -201,9 +190,6 @@ pub fn render(d: &Draft, v: Variant) -> String {
     low[2] = (low[2] + 0.02).max(v.min_z - (LIFT_Z + raise));
     let mut third_at = d.third_offset.mean;
     third_at[2] = third_at[2].max(v.min_z - (LIFT_Z + raise_left));
-    // Stretch to nine tenths of the flat span; the grippers first come level at most 30 cm apart.
-    let stretch = (v.stretch * d.span).clamp(0.2, STRETCH_MAX);
-    let apart = (0.6 * stretch).min(0.30);
     let lift = |z: f64| if z > 0.0 { format!("lift + (0, 0, {})", cm(z)) } else { "lift".into() };
     let lift_left = format!("lift + (0, 15 cm, {})", cm(raise_left));
     format!(
@@ -211,7 +197,7 @@ pub fn render(d: &Draft, v: Variant) -> String {
 //! Drafted by `drape sim design` from the simulator's hanging atlas ({runs} hangs): review it, then
 //! check it on the simulator with `drape run --shape {shape} --configuration {n}`.
 
-use common::{{lift, reach, clear, nearest, lay_flat}}
+use common::{{lift, reach, clear, nearest, lay_down}}
 
 {doc}
 strategy {shape}/{n} {{
@@ -225,17 +211,15 @@ strategy {shape}/{n} {{
 {third_comment}
     grasp right at left + {third_at} {right_way}
         fine_tune nearest search 20 cm max {third_env}
-    move right to left + (0, {apart}, 0) pointing down
-    stretch to {stretch} along y at 5 cm/s
-    do lay_flat
+    do lay_down
 }}
 ",
         doc = wrap(
             "///",
             &format!(
                 "Regrasp the lowest point (nearest the {second} in {} of {} hangs, in the {} segment in {}) with the \
-             left arm, hang the {noun} from it, grasp the {third} with the right arm, stretch the two apart and lay \
-             the {noun} flat.",
+             left arm, hang the {noun} from it, grasp the {third} with the right arm and lay the \
+             {noun} flat along that edge (`lay_down`).",
                 d.second.1, d.runs, d.lowest_segment.0, d.lowest_segment.1
             )
         ),
@@ -273,8 +257,6 @@ strategy {shape}/{n} {{
         low_env = vector(envelope(d.lowest.spread, cap)),
         third_at = vector(third_at),
         third_env = vector(envelope(d.third_offset.spread, cap)),
-        apart = cm(-apart),
-        stretch = cm(stretch),
     )
 }
 

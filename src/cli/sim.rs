@@ -317,10 +317,7 @@ pub fn run(args: SimArgs, format: Format) -> Exit {
     let workcell = match &args.workcell {
         Some(path) => match Workcell::load(path) {
             Ok(w) => w,
-            Err(e) => {
-                eprintln!("error: {e}");
-                return Exit::Usage;
-            }
+            Err(e) => return super::fail(format, Exit::Usage, None, Some(path), e),
         },
         None => Workcell::default_lab(),
     };
@@ -488,12 +485,11 @@ fn run_command(
                     .map_err(|source| SimError::Io { path: path.clone(), source })?;
                 match (w.passed_with, w.error) {
                     (Some(v), _) => out!(
-                        "wrote {} (passes the check: {:?} grasps from z = {:.0} cm, corrections up to {:.0} cm, stretch {:.0}% of the span)",
+                        "wrote {} (passes the check: {:?} grasps from z = {:.0} cm, corrections up to {:.0} cm)",
                         w.path.display(),
                         v.approach,
                         v.min_z * 100.0,
-                        v.cap * 100.0,
-                        v.stretch * 100.0
+                        v.cap * 100.0
                     ),
                     (None, e) => {
                         failed += 1;

@@ -21,7 +21,7 @@
 //!
 //! Strategies are lowered in parallel (rayon); one strategy's diagnostics never depend on another.
 
-mod envelope;
+pub(crate) mod envelope;
 mod timing;
 
 use std::collections::HashSet;
@@ -232,6 +232,8 @@ pub fn lower_strategy(strategy: &CheckedStrategy, report: &Report, target: &Targ
     let mut l = Lowerer::new(strategy, report, target, opts);
     let mut draft = l.run();
     l.verify_carried_slots(&mut draft);
+    // The carried slots' samples are part of the content the digest covers.
+    draft.seal();
     let plan = if l.failed { None } else { Some(draft.clone()) };
     Lowered { plan, draft, diagnostics: l.diags, stats: l.stats }
 }
@@ -899,8 +901,12 @@ impl<'a> Lowerer<'a> {
                 gripper_time: self.opts.gripper_time,
             },
             duration: time,
+            digest: String::new(),
         };
-        Plan { schema: plan::PLAN_SCHEMA, header, start, steps, fine_tune_slots: std::mem::take(&mut self.slots) }
+        let mut plan =
+            Plan { schema: plan::PLAN_SCHEMA, header, start, steps, fine_tune_slots: std::mem::take(&mut self.slots) };
+        plan.seal();
+        plan
     }
 
     fn step(&mut self, index: usize, step: &ir::Step) -> (plan::StepKind, Vec<plan::Action>) {
