@@ -392,3 +392,39 @@ pub fn retime(t: &mut Trajectory, robot: &Robot, velocity_scale: f64) {
         t.points[i].time = t.points[i - 1].time + need;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::within_proof;
+    use crate::plan::{Envelope, Feature, FineTuneSlot, VerifiedEnvelope};
+    use drape_core::Arm;
+
+    fn slot(feature: Feature, ramp: bool) -> FineTuneSlot {
+        FineTuneSlot {
+            id: 0,
+            step: 0,
+            arm: Arm::Left,
+            designed: [0.6, 0.2, 0.0],
+            feature,
+            search: Envelope::Box { half_extents: [0.20, 0.25, 0.35] },
+            offset: [0.0, 0.0, -0.01],
+            envelope: Envelope::Box { half_extents: [0.04; 3] },
+            verified: VerifiedEnvelope { resolution: 0.02, samples: Vec::new() },
+            ramp,
+        }
+    }
+
+    #[test]
+    fn only_corrections_in_the_envelope_or_the_search_region_are_tried() {
+        let grasp = slot(Feature::Lowest, false);
+        assert!(within_proof(&grasp, [0.03, -0.03, 0.0]), "inside the compiled envelope");
+        assert!(within_proof(&grasp, [0.15, -0.2, -0.35]), "inside the search region, offset included");
+        assert!(!within_proof(&grasp, [0.15, -0.2, -0.37]), "past the search region");
+        assert!(!within_proof(&grasp, [0.21, 0.0, 0.0]));
+        assert!(!within_proof(&grasp, [f64::NAN, 0.0, 0.0]));
+        // A span's separation is held to its verified range, whatever the search region says.
+        let span = slot(Feature::Span { fraction: 0.9, axis: [0.0, 1.0, 0.0], designed_separation: 0.45 }, true);
+        assert!(within_proof(&span, [0.0, 0.04, 0.0]));
+        assert!(!within_proof(&span, [0.0, 0.1, 0.0]));
+    }
+}

@@ -224,6 +224,16 @@ pub fn kind_of(reason: &str) -> String {
             return kind.into();
         }
     }
+    // `fine-tune slot 0: the correction (...) m fails verification at waypoint 4 of step 1: WHY
+    // (22.5 mm deep); refused, nothing moved`: the slot and WHY, without the numbers.
+    if let Some(at) = reason.find(" fails verification at ") {
+        let slot = reason[..at].split(':').next().unwrap_or("");
+        let rest = &reason[at..];
+        let why = rest.split_once(": ").map_or("", |(_, w)| w);
+        let why = why.split(';').next().unwrap_or("");
+        let why = why.split(" (").next().unwrap_or(why).trim();
+        return format!("{slot}: correction refused at run time: {why}");
+    }
     reason.chars().take(60).collect()
 }
 
@@ -472,5 +482,12 @@ mod tests {
         assert_eq!(g.for_strategy(id(3)), [1006, 1007, 1008].map(GarmentRef::Random));
         assert_eq!(Garments::Catalogue(vec![1, 2]).for_strategy(id(3)), [1, 2].map(GarmentRef::Catalogue));
         assert_eq!(kind_of("step 3: the left gripper closed on nothing (opening 0%)"), "a gripper closed on nothing");
+        assert_eq!(
+            kind_of(
+                "fine-tune slot 0: the correction (+0.099, +0.069, -0.275) m fails verification at waypoint 4 of step 1: \
+                 l_gripper_l_finger and table collide (22.5 mm deep); refused, nothing moved"
+            ),
+            "fine-tune slot 0: correction refused at run time: l_gripper_l_finger and table collide"
+        );
     }
 }
