@@ -375,6 +375,7 @@ pub fn three_step_plan() -> Plan {
             tool_offset: 0.1577,
             timing: Timing { velocity_scale: 0.5, acceleration: 1.0, cartesian_speed: 0.1, gripper_time: 1.0 },
             duration: 0.0,
+            digest: String::new(),
         },
         start: StartState {
             holding: Arm::Right,
@@ -386,6 +387,7 @@ pub fn three_step_plan() -> Plan {
     };
     // Round-trip through the plan format so the test drives a plan as a file would give it.
     plan.header.duration = plan.trajectories().map(|(_, t)| t.duration()).sum();
+    plan.seal();
     Plan::from_ron(&plan.to_ron(), std::path::Path::new("hand-built.plan.ron")).expect("a valid plan")
 }
 
