@@ -197,9 +197,8 @@ fn retime(robot: &Robot, t: &mut Trajectory) {
     }
 }
 
-/// Step times: the sum of their actions (gripper commands take no planned time here); the plan's
-/// duration.
-fn timed(mut steps: Vec<Step>) -> (Vec<Step>, f64) {
+/// Step times: the sum of their actions (gripper commands take no planned time here).
+fn timed(mut steps: Vec<Step>) -> Vec<Step> {
     let mut time = 0.0;
     for s in steps.iter_mut() {
         s.start_time = time;
@@ -214,7 +213,48 @@ fn timed(mut steps: Vec<Step>) -> (Vec<Step>, f64) {
             .sum();
         time += s.duration;
     }
-    (steps, time)
+    steps
+}
+
+/// A towel/3 plan of `steps` from `start`, timed as [`timed`] left them, sealed, read back as a
+/// plan file is, and checked to pass the runtime's verification.
+fn sealed(
+    robot: &Robot,
+    description: &str,
+    start: PerArm<[f64; 7]>,
+    steps: Vec<Step>,
+    fine_tune_slots: Vec<FineTuneSlot>,
+) -> Plan {
+    let duration = steps.iter().map(|s| s.duration).sum();
+    let mut plan = Plan {
+        schema: PLAN_SCHEMA,
+        header: Header {
+            drape_version: "0.1.0".into(),
+            strategy: StrategyId { shape: Shape::Towel, configuration: Configuration::new(3).unwrap() },
+            description: description.into(),
+            source: "tests/hand-built.drape".into(),
+            hashes: Hashes { source: "s".into(), robot: target().robot_hash, workcell: target().workcell_hash },
+            tool_offset: robot.tool_offset(),
+            timing: ron::from_str("(velocity_scale: 0.5, acceleration: 1.0, cartesian_speed: 0.1)").unwrap(),
+            duration,
+            digest: String::new(),
+        },
+        start: StartState {
+            holding: Arm::Right,
+            joints: start,
+            poses: PerArm {
+                left: point(robot, Arm::Left, start.left).pose,
+                right: point(robot, Arm::Right, start.right).pose,
+            },
+        },
+        steps,
+        fine_tune_slots,
+    };
+    plan.seal();
+    // The same checks as a plan file read from disk, and the runtime's verification.
+    let plan = Plan::from_ron(&plan.to_ron(), std::path::Path::new("hand-built")).unwrap();
+    verified(plan.clone());
+    plan
 }
 
 /// A towel/3 plan: fine-tune slot 0 on a left grasp at `designed`, release the right gripper,
@@ -315,7 +355,7 @@ pub fn grasp_plan_from(
             vec![Action::Gripper { arm: Arm::Left, command: GripperCommand::Open }],
         ),
     ];
-    let (steps, time) = timed(steps);
+    let steps = timed(steps);
     let slot = FineTuneSlot {
         id: 0,
         step: 0,
@@ -328,36 +368,7 @@ pub fn grasp_plan_from(
         verified: VerifiedEnvelope { resolution, samples },
         ramp: false,
     };
-    let plan = Plan {
-        schema: PLAN_SCHEMA,
-        header: Header {
-            drape_version: "0.1.0".into(),
-            strategy: StrategyId { shape: Shape::Towel, configuration: Configuration::new(3).unwrap() },
-            description: "hand-built test plan".into(),
-            source: "tests/hand-built.drape".into(),
-            hashes: Hashes { source: "s".into(), robot: target().robot_hash, workcell: target().workcell_hash },
-            tool_offset: robot.tool_offset(),
-            timing: ron::from_str("(velocity_scale: 0.5, acceleration: 1.0, cartesian_speed: 0.1)").unwrap(),
-            duration: time,
-            digest: String::new(),
-        },
-        start: StartState {
-            holding: Arm::Right,
-            joints: start,
-            poses: PerArm {
-                left: point(robot, Arm::Left, start.left).pose,
-                right: point(robot, Arm::Right, start.right).pose,
-            },
-        },
-        steps,
-        fine_tune_slots: vec![slot],
-    };
-    let mut plan = plan;
-    plan.seal();
-    // The same checks as a plan file read from disk, and the runtime's verification.
-    let plan = Plan::from_ron(&plan.to_ron(), std::path::Path::new("hand-built")).unwrap();
-    verified(plan.clone());
-    plan
+    sealed(robot, "hand-built test plan", start, steps, vec![slot])
 }
 
 /// Rotation helper for tests that need another orientation.
@@ -378,7 +389,7 @@ pub fn push_off_plan(robot: &Robot, start: PerArm<[f64; 7]>) -> Plan {
         ],
     };
     retime(robot, &mut carry);
-    let (steps, time) = timed(vec![
+    let steps = timed(vec![
         step(0, StepKind::Move, "move right to beside the table", vec![Action::Move(carry)]),
         step(
             1,
@@ -388,32 +399,5 @@ pub fn push_off_plan(robot: &Robot, start: PerArm<[f64; 7]>) -> Plan {
         ),
         step(2, StepKind::Wait, "wait 1.5 s", vec![Action::Wait { duration: 1.5 }]),
     ]);
-    let mut plan = Plan {
-        schema: PLAN_SCHEMA,
-        header: Header {
-            drape_version: "0.1.0".into(),
-            strategy: StrategyId { shape: Shape::Towel, configuration: Configuration::new(3).unwrap() },
-            description: "hand-built test plan that drops the garment".into(),
-            source: "tests/hand-built.drape".into(),
-            hashes: Hashes { source: "s".into(), robot: target().robot_hash, workcell: target().workcell_hash },
-            tool_offset: robot.tool_offset(),
-            timing: ron::from_str("(velocity_scale: 0.5, acceleration: 1.0, cartesian_speed: 0.1)").unwrap(),
-            duration: time,
-            digest: String::new(),
-        },
-        start: StartState {
-            holding: Arm::Right,
-            joints: start,
-            poses: PerArm {
-                left: point(robot, Arm::Left, start.left).pose,
-                right: point(robot, Arm::Right, start.right).pose,
-            },
-        },
-        steps,
-        fine_tune_slots: vec![],
-    };
-    plan.seal();
-    let plan = Plan::from_ron(&plan.to_ron(), std::path::Path::new("hand-built")).unwrap();
-    verified(plan.clone());
-    plan
+    sealed(robot, "hand-built test plan that drops the garment", start, steps, vec![])
 }
