@@ -374,11 +374,14 @@ pub enum Feature {
         /// Unit vector in `base`.
         direction: [f64; 3],
     },
-    /// The far end of the lowest edge: of the points at most [`CORNER_BAND`] of the hanging depth
-    /// above the lowest point (depth measured from the other gripper), the one furthest from it
-    /// horizontally, less [`CORNER_RISE_PENALTY`] times its height above it. Hanging from one corner, a rectangle's lowest edge runs from the opposite
-    /// corner up to a corner adjacent to the held one: following the outline from the lowest
-    /// point, that is the third grasping point (thesis Fig. 6.2).
+    /// The far end of the lowest edge: of the search region's points at most [`CORNER_BAND`] of
+    /// the hanging depth above the garment's lowest point (in the region of interest, inside the
+    /// search region or not; depth measured from the other gripper), the one furthest from it
+    /// horizontally, less [`CORNER_RISE_PENALTY`] times its height above it. Hanging from one
+    /// corner, a rectangle's lowest edge runs from the opposite corner up to a corner adjacent to
+    /// the held one: following the outline from the lowest point, that is the third grasping
+    /// point (thesis Fig. 6.2). A region cut above the table still measures from the garment's
+    /// real bottom.
     Corner,
     /// Not a point but a separation: how far apart the two grippers holding the garment should be,
     /// `fraction` of the cloth's length between them (estimated at run time from how much the

@@ -218,10 +218,13 @@ pub fn pick(
 ) -> Result<([f64; 3], [f64; 3]), FineTuneError> {
     let candidates: Vec<&[f64; 3]> = garment.iter().filter(|p| in_search(slot, p)).collect();
     let lowest = candidates.iter().min_by(|a, b| a[2].total_cmp(&b[2])).copied().copied();
+    // The corner's edge starts at the garment's lowest point, wherever it is: a search region cut
+    // above the table (where the fingers clear it) must not make its floor the garment's bottom.
+    let garment_lowest = garment.iter().min_by(|a, b| a[2].total_cmp(&b[2])).copied().or(lowest);
     // The corner's band: a fraction of the hanging depth below the gripper that holds the garment
     // (or below the highest candidate without one).
     let top = holder.map(|h| h[2]).unwrap_or_else(|| candidates.iter().map(|p| p[2]).fold(f64::MIN, f64::max));
-    let band = lowest.map_or(0.0, |l| CORNER_BAND * (top - l[2]).max(0.0));
+    let band = garment_lowest.map_or(0.0, |l| CORNER_BAND * (top - l[2]).max(0.0));
     let score = |p: &[f64; 3]| -> f64 {
         match slot.feature {
             Feature::Nearest => -dist(p, &slot.designed),
@@ -229,7 +232,7 @@ pub fn pick(
             Feature::Extreme { direction: d } => p[0] * d[0] + p[1] * d[1] + p[2] * d[2],
             // Not a point feature (see `span_correction`): the designed point stands.
             Feature::Span { .. } => -dist(p, &slot.designed),
-            Feature::Corner => match lowest {
+            Feature::Corner => match garment_lowest {
                 Some(l) if p[2] <= l[2] + band => {
                     ((p[0] - l[0]).powi(2) + (p[1] - l[1]).powi(2)).sqrt() - CORNER_RISE_PENALTY * (p[2] - l[2])
                 }
@@ -287,3 +290,66 @@ pub fn propose(
 }
 
 pub use drape_compiler::correction::tagged;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use drape_compiler::plan::{Envelope, VerifiedEnvelope};
+
+    /// A rigid 40 x 70 cm sheet hanging from its corner A at `holder`: its diagonal vertical, in the
+    /// plane x = holder x, sampled every centimetre. Returns the points and where corner D (the far
+    /// end of the lower short edge, next to A) and corner C (the bottom) are.
+    fn sheet_from_a_corner(holder: [f64; 3]) -> (Vec<[f64; 3]>, [f64; 3], [f64; 3]) {
+        let (w, h) = (0.40, 0.70);
+        let diag = f64::hypot(w, h);
+        let at = |u: f64, v: f64| {
+            let down = (u * w + v * h) / diag;
+            let side = (-u * h + v * w) / diag;
+            [holder[0], holder[1] + side, holder[2] - down]
+        };
+        let mut points = Vec::new();
+        for i in 0..=40 {
+            for j in 0..=70 {
+                points.push(at(i as f64 / 100.0, j as f64 / 100.0));
+            }
+        }
+        (points, at(0.0, h), at(w, h))
+    }
+
+    fn corner_slot(designed: [f64; 3], search: Envelope) -> FineTuneSlot {
+        FineTuneSlot {
+            id: 0,
+            step: 0,
+            arm: Arm::Right,
+            designed,
+            feature: Feature::Corner,
+            search,
+            offset: [0.0; 3],
+            envelope: Envelope::Box { half_extents: [0.04; 3] },
+            verified: VerifiedEnvelope { resolution: 0.02, samples: Vec::new() },
+            ramp: false,
+        }
+    }
+
+    #[test]
+    fn the_corner_is_the_far_end_of_the_lowest_edge() {
+        let holder = [0.6, 0.2, 0.7];
+        let (sheet, d, _) = sheet_from_a_corner(holder);
+        let slot = corner_slot([0.6, 0.15, 0.1], Envelope::Box { half_extents: [0.25, 0.45, 0.40] });
+        let (picked, _) = pick(&slot, &sheet, sheet.len(), Some(holder)).unwrap();
+        assert!(dist(&picked, &d) <= 0.02, "picked {picked:?}, corner {d:?}");
+    }
+
+    /// A search region cut above the table (where the fingers clear it) leaves the garment's
+    /// bottom out; the edge still starts at the real bottom, not at the region's floor.
+    #[test]
+    fn a_region_cut_above_the_bottom_still_measures_from_the_real_lowest_point() {
+        let holder = [0.6, 0.2, 0.6];
+        let (sheet, d, c) = sheet_from_a_corner(holder);
+        let slot = corner_slot([0.6, 0.15, 0.1], Envelope::Box { half_extents: [0.25, 0.45, 0.20] });
+        assert!(!in_search(&slot, &c) && in_search(&slot, &d));
+        let (picked, _) = pick(&slot, &sheet, sheet.len(), Some(holder)).unwrap();
+        assert!(dist(&picked, &d) <= 0.02, "picked {picked:?}, corner {d:?}");
+        assert!(in_search(&slot, &picked));
+    }
+}
