@@ -226,6 +226,9 @@ pub fn within_proof(slot: &FineTuneSlot, correction: [f64; 3]) -> bool {
 /// Shifts slot `slot_id`'s tagged trajectories of `plan` by `correction`, re-solves them by IK and
 /// runs the back end's checks on them, with the slot's arm starting at `current` and the other arm
 /// at `other` (their real joints). See the module docs.
+// Both arms' real joints and the robot, collision model and checks it is verified against: each
+// is separate input that the executor and the compiler's tests pass in differently.
+#[allow(clippy::too_many_arguments)]
 pub fn verify_correction(
     plan: &Plan,
     slot_id: usize,
@@ -284,6 +287,8 @@ pub fn verify_correction(
         let cartesian = t.motion == crate::plan::Motion::Cartesian;
         let n = shifted.points.len();
         let ramp = ramp_fractions(t, slot.arm, slot.ramp && t_index == 0);
+        // Index-based: each waypoint is shifted in place by its own share of the correction.
+        #[allow(clippy::needless_range_loop)]
         for i in 0..n {
             let index = k;
             k += 1;
@@ -385,8 +390,8 @@ pub fn retime(t: &mut Trajectory, robot: &Robot, velocity_scale: f64) {
         for &arm in &arms {
             let (Some(a), Some(b)) = (t.points[i - 1].arm(arm), t.points[i].arm(arm)) else { continue };
             let limits = robot.arm(arm).velocity_limits();
-            for j in 0..a.joints.len() {
-                need = need.max((b.joints[j] - a.joints[j]).abs() / (limits[j] * velocity_scale));
+            for ((qa, qb), limit) in a.joints.iter().zip(&b.joints).zip(limits.iter()) {
+                need = need.max((qb - qa).abs() / (limit * velocity_scale));
             }
         }
         t.points[i].time = t.points[i - 1].time + need;

@@ -176,11 +176,11 @@ fn plans_respect_the_velocity_limits() {
                 for arm in Arm::BOTH {
                     let (Some(a), Some(b)) = (w[0].arm(arm), w[1].arm(arm)) else { continue };
                     let limits = target.robot.arm(arm).velocity_limits();
-                    for j in 0..7 {
+                    for (j, limit) in limits.iter().enumerate() {
                         let dq = (b.joints[j] - a.joints[j]).abs();
                         // An average over the segment never exceeds the peak, which is bounded.
                         assert!(
-                            dq <= limits[j] * scale * dt + 1e-9,
+                            dq <= limit * scale * dt + 1e-9,
                             "{} `{}`: {arm} joint {j} moves {dq} rad in {dt} s",
                             plan.header.strategy,
                             step.label

@@ -337,7 +337,7 @@ fn file_system_roots_and_workcells() {
 #[test]
 fn the_example_library_passes() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../strategies");
-    let r = check(&[root.clone()], &Options::default());
+    let r = check(std::slice::from_ref(&root), &Options::default());
     assert!(r.diagnostics.is_empty(), "{:?}", r.diagnostics);
     let mut ids: Vec<String> = r.strategies.iter().map(|s| s.id.to_string()).collect();
     ids.sort();

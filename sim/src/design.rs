@@ -83,10 +83,10 @@ pub fn draft_strategies(
         let &(second, second_runs) =
             first.lowest_corner.first().ok_or_else(|| SimError::param("atlas", "no run reported a lowest point"))?;
         let third = second.lateral_partner();
-        if !by_corner.contains_key(&third) {
+        if let std::collections::btree_map::Entry::Vacant(slot) = by_corner.entry(third) {
             let a = atlas_of(shape, Hold::Corner(third), workcell, opts)?;
             progress(&format!("atlas {shape} by its {} corner: {} of {runs} runs settled", third.name(), a.settled));
-            by_corner.insert(third, a);
+            slot.insert(a);
         }
         let mirrored = &by_corner[&third];
         // Mirror in y: hanging by `second` from the left is hanging by `third` from the right.

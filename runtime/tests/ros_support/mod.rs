@@ -158,6 +158,7 @@ fn ros_env(uri: &str, home: &std::path::Path) -> Vec<(&'static str, String)> {
 /// Points this process's ROS nodes at `master`. rosrust reads these variables when a node is
 /// created; they are set once, before any node exists, while the other tests of the binary
 /// wait in [`shared_master`].
+#[allow(unsafe_code)]
 pub fn use_master(master: &Roscore) {
     for (k, v) in ros_env(&master.uri, master.home.path()) {
         // SAFETY: called once per process before any other thread reads the environment (the
