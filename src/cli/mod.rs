@@ -11,6 +11,7 @@ mod explain;
 mod export;
 mod fmt;
 mod import;
+mod lsp;
 mod perception;
 mod render;
 mod robot;
@@ -153,6 +154,8 @@ enum Command {
     Export(export::ExportArgs),
     /// Draw a plan (top and side view) as SVG.
     Render(render::RenderArgs),
+    /// The language server for editors (JSON-RPC over stdio): diagnostics as you type, hover, go to definition.
+    Lsp(lsp::LspArgs),
 }
 
 /// Parses the command line and runs the subcommand.
@@ -177,6 +180,7 @@ pub fn main() -> ExitCode {
         Command::Import(args) => import::run(args, cli.format),
         Command::Export(args) => export::run(args, cli.format),
         Command::Render(args) => render::run(args, cli.format),
+        Command::Lsp(args) => lsp::run(args, cli.format),
     };
     exit.into()
 }
