@@ -168,6 +168,12 @@ pub fn read_loop(r: &mut dyn BufRead, to_server: &crossbeam_channel::Sender<Mess
                 continue;
             }
         };
+        // A request whose id is neither an integer nor a string reads as a notification: refuse
+        // it, so that the client is not left waiting for an answer.
+        if matches!(msg, Message::Notification(_)) && id.as_ref().is_some_and(|i| !i.is_null()) {
+            reply(&error_response(None, -32600, "a request id must be an integer or a string"));
+            continue;
+        }
         let exit = matches!(&msg, Message::Notification(n) if n.method == "exit");
         if to_server.send(msg).is_err() || exit {
             return;
@@ -183,7 +189,7 @@ mod tests {
     fn survives_bad_frames() {
         let good = r#"{"jsonrpc":"2.0","id":1,"method":"shutdown"}"#;
         let input = format!(
-            "Content-Length: 5\r\n\r\n{{bad}}Foo\r\n\r\nContent-Length: {}\n\n{}Content-Length: 3\r\n\r\n[1]Content-Length: x\r\n\r\n",
+            "Content-Length: 5\r\n\r\n{{bad}}Foo\r\n\r\nContent-Length: {}\n\n{}Content-Length: 3\r\n\r\n[1]Content-Length: x\r\n\r\nContent-Length: 32\r\n\r\n{{\"id\":1.5,\"method\":\"initialize\"}}",
             good.len(),
             good
         );
@@ -193,10 +199,11 @@ mod tests {
         let got: Vec<Message> = rx.try_iter().collect();
         assert_eq!(got.len(), 1, "{got:?}");
         assert!(matches!(&got[0], Message::Request(r) if r.method == "shutdown"));
-        assert_eq!(replies.len(), 4, "{replies:?}");
+        assert_eq!(replies.len(), 5, "{replies:?}");
         assert!(replies[0].contains("-32700") && replies[0].contains("not JSON"), "{}", replies[0]);
         assert!(replies[1].contains("malformed header"), "{}", replies[1]);
         assert!(replies[2].contains("-32600"), "{}", replies[2]);
         assert!(replies[3].contains("bad Content-Length"), "{}", replies[3]);
+        assert!(replies[4].contains("-32600") && replies[4].contains("request id"), "{}", replies[4]);
     }
 }
