@@ -22,15 +22,16 @@ use serde_json::json;
 
 fn session(text: &str) -> Vec<String> {
     let mut versions = Vec::new();
-    // 1. A comment typed into the strategy: every version parses and checks.
-    let at = text.find("    do flatten").expect("towel/3 calls flatten");
-    let comment = "    // regrasp the lowest corner, then the far end of its edge\n";
+    // 1. A comment typed at the end of a statement: every version but ` /` parses and checks.
+    let at = text.find("    do flatten").expect("towel/3 calls flatten") + "    do flatten".len();
+    let comment = " // regrasp the lowest corner, then the far end of its edge";
     for n in 1..=comment.len() {
         let mut t = text.to_string();
         t.insert_str(at, &comment[..n]);
         versions.push(t);
     }
-    // 2. The start pose typed out: `present` replaced by a literal, character by character.
+    // 2. The start pose typed out: `present` replaced by a literal, character by character (most
+    //    versions do not parse or name nothing yet).
     let base = versions.last().cloned().unwrap_or_else(|| text.to_string());
     let (from, to) = ("start right holds at present", "start right holds at (60 cm, 0, 70 cm) pointing left");
     let at = base.find(from).expect("start statement");
@@ -38,6 +39,16 @@ fn session(text: &str) -> Vec<String> {
     for n in 0..=(to.len() - prefix.len()) {
         let mut t = base.clone();
         t.replace_range(at..at + from.len(), &to[..prefix.len() + n]);
+        versions.push(t);
+    }
+    // 3. Its height retyped: `70 cm` to `7 cm` (still a pose), `72 cm`, `7 cm`, `74 cm`, ...
+    let done = versions.last().cloned().unwrap_or_default();
+    let z = done.find("70 cm) pointing left").expect("the literal");
+    for digit in ["2", "4", "6", "8", "0"] {
+        let mut t = done.clone();
+        t.replace_range(z + 1..z + 2, "");
+        versions.push(t.clone());
+        t.insert_str(z + 1, digit);
         versions.push(t);
     }
     versions
@@ -119,9 +130,8 @@ fn main() {
         "textDocument/didOpen".into(),
         json!({"textDocument": {"uri": u, "languageId": "drape", "version": 0, "text": text}}),
     )));
-    // Wait for the first kinematic check (it loads nothing later: the target is cached).
-    let wait = |version: i32, kinematic: bool| -> Option<f64> {
-        let t0 = Instant::now();
+    // Wait for the first kinematic check (the target is loaded then, and cached).
+    let wait = |version: i32, kinematic: bool, t0: Instant| -> Option<f64> {
         let mut logged = false;
         loop {
             let m = client.receiver.recv_timeout(Duration::from_secs(60)).ok()?;
@@ -137,7 +147,7 @@ fn main() {
             }
         }
     };
-    let _ = wait(0, true);
+    let _ = wait(0, true, Instant::now());
     let (mut sfront, mut skin) = (Vec::new(), Vec::new());
     for (i, t) in versions.iter().enumerate() {
         let v = i as i32 + 1;
@@ -146,13 +156,13 @@ fn main() {
             "textDocument/didChange".into(),
             json!({"textDocument": {"uri": u, "version": v}, "contentChanges": [{"text": t}]}),
         )));
-        let Some(f) = wait(v, false) else { break };
+        let Some(f) = wait(v, false, t0) else { break };
         sfront.push(f);
         let doc = Document::new(url.clone(), v, t.clone(), None);
         let overlay: Overlay = [(path.clone(), doc.text.clone())].into_iter().collect();
         let report = check_file(&overlay, &path, Some(&target));
         if !report.has_errors() && !report.strategies.is_empty() {
-            if wait(v, true).is_none() {
+            if wait(v, true, t0).is_none() {
                 break;
             }
             skin.push(t0.elapsed().as_secs_f64() * 1e3);

@@ -219,7 +219,8 @@ pub fn fix_for(
             let at = import.names.iter().position(|(n, s)| n == written && *s == span)?;
             let span = if import.names.len() == 1 {
                 // The whole line, with its line break.
-                let end = text[import.span.end..].find('\n').map_or(text.len(), |i| import.span.end + i + 1);
+                let rest = text.get(import.span.end..)?;
+                let end = rest.find('\n').map_or(text.len(), |i| import.span.end + i + 1);
                 Span::new(import.span.start, end)
             } else if at + 1 < import.names.len() {
                 Span::new(span.start, import.names[at + 1].1.start)

@@ -126,7 +126,7 @@ pub fn symbols(doc: &Document) -> Vec<DocumentSymbol> {
                 .iter()
                 .filter(|s| s.parent == d.item)
                 .map(|s| DocumentSymbol {
-                    name: first_line(&text[s.span.start..s.span.end]).to_string(),
+                    name: first_line(text.get(s.span.start..s.span.end).unwrap_or(s.keyword)).to_string(),
                     detail: None,
                     kind: SymbolKind::EVENT,
                     tags: None,
@@ -446,16 +446,17 @@ fn step_hover(path: &Path, doc: &Document, analysis: &Analysis, target: Option<&
             })
             .collect();
         let Some(last) = steps.last() else { continue };
-        let mut joints: [Option<[f64; 7]>; 2] = [None, None];
-        for a in &last.actions {
-            if let plan::Action::Move(t) = a
-                && let Some(w) = t.points.last()
-            {
-                if let Some(l) = &w.left {
-                    joints[0] = Some(l.joints);
-                }
-                if let Some(r) = &w.right {
-                    joints[1] = Some(r.joints);
+        // Each arm's joints at the end of the statement: its last waypoint up to there.
+        let mut joints: [Option<[f64; 7]>; 2] = [Some(plan.start.joints.left), Some(plan.start.joints.right)];
+        for a in plan.steps.iter().take_while(|st| st.index <= last.index).flat_map(|st| &st.actions) {
+            if let plan::Action::Move(t) = a {
+                for w in &t.points {
+                    if let Some(l) = &w.left {
+                        joints[0] = Some(l.joints);
+                    }
+                    if let Some(r) = &w.right {
+                        joints[1] = Some(r.joints);
+                    }
                 }
             }
         }

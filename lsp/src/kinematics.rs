@@ -14,7 +14,7 @@ use drape_compiler::Target;
 use drape_compiler::plan::Plan;
 use lsp_types::Url;
 
-use crate::diagnostics::{Published, compile_file, to_lsp};
+use crate::diagnostics::{Published, compile_file, plain_error, to_lsp};
 use crate::index::FileIndex;
 use crate::text::LineIndex;
 use crate::workspace::Overlay;
@@ -87,7 +87,19 @@ pub fn spawn(delay: Duration, versions: Versions) -> (Sender<Job>, Receiver<Outc
                 if !current(&versions, &job.path, job.version) {
                     continue;
                 }
-                let outcome = run(job);
+                let (path, uri, version) = (job.path.clone(), job.uri.clone(), job.version);
+                // A panic in the compiler is a bug to report, not a reason to stop checking.
+                let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(job))).unwrap_or_else(|_| {
+                    let message = "the kinematic checks failed inside the compiler (a bug: please report it with this file); front-end diagnostics only";
+                    Outcome {
+                        path,
+                        uri,
+                        version,
+                        diagnostics: vec![Published { diagnostic: plain_error(Default::default(), message), fix: None }],
+                        plans: Vec::new(),
+                        seconds: 0.0,
+                    }
+                });
                 if current(&versions, &outcome.path, outcome.version) && out_tx.send(outcome).is_err() {
                     return;
                 }

@@ -531,3 +531,73 @@ fn requests_before_initialize_are_refused_and_exit_without_shutdown_is_not_clean
     client.sender.send(Message::Notification(Notification::new("exit".into(), Value::Null))).unwrap();
     assert!(!handle.join().unwrap());
 }
+
+#[test]
+fn incremental_changes_count_utf16_columns() {
+    let path = repo().join("strategies/towel/3.drape");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let u = uri(&path);
+    let mut c = Client::with(drape_lsp::Config { debounce: Duration::from_millis(50), kinematics: false });
+    c.open(&path, &text);
+    c.diagnostics(&u);
+    let edit = |c: &Client, version: i64, range: Value, new: &str| {
+        c.notify(
+            "textDocument/didChange",
+            json!({"textDocument": {"uri": u, "version": version}, "contentChanges": [{"range": range, "text": new}]}),
+        );
+    };
+    let range =
+        |l: u32, a: u32, b: u32| json!({"start": {"line": l, "character": a}, "end": {"line": l, "character": b}});
+    let (l, col) = pos(&text, "do flatten", 0);
+    // A comment with a character outside the BMP (2 UTF-16 units) and one inside (1 unit).
+    edit(&c, 2, range(l, col + 10, col + 10), " // 𝄞é x");
+    // `x` is at UTF-16 column col + 10 + 4 + 2 + 1 + 1 (its byte column is 3 further on).
+    edit(&c, 3, range(l, col + 18, col + 19), "y z");
+    // Two spaces where the formatter wants one, and a typo.
+    edit(&c, 4, range(l, col + 2, col + 3), "  ");
+    let (ls, cs) = pos(&text, "present", 1);
+    edit(&c, 5, range(ls, cs, cs + 7), "presnt");
+    let expected = text
+        .replace("do flatten", "do  flatten // 𝄞é y z")
+        .replace("start right holds at present", "start right holds at presnt");
+    let p = c.diagnostics_where(&u, |p| p["version"] == 5);
+    let d = p["diagnostics"].as_array().unwrap().iter().find(|d| d["code"] == "E0201").expect("E0201").clone();
+    assert_eq!(d["range"], range(ls, cs, cs + 6));
+    // The server's text is the expected one: its formatting is `drape fmt` of it.
+    let edits = c.request(
+        "textDocument/formatting",
+        json!({"textDocument": {"uri": u}, "options": {"tabSize": 4, "insertSpaces": true}}),
+    );
+    assert_eq!(edits[0]["newText"].as_str().unwrap(), drape_grammar::format(&expected).unwrap());
+    assert!(c.shutdown());
+}
+
+#[test]
+fn hover_shows_joints_and_limits_after_the_kinematic_check() {
+    let path = repo().join("strategies/towel/3.drape");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let u = uri(&path);
+    let mut c = Client::start();
+    c.open(&path, &text);
+    c.diagnostics(&u);
+    wait_log(&mut c, "kinematic checks of");
+    c.diagnostics(&u);
+    let h = c.request("textDocument/hover", at(&path, pos(&text, "do flatten", 0)));
+    let v = h["contents"]["value"].as_str().unwrap();
+    // The designed poses after the routine's last step, and the plan's joints at its end.
+    assert!(v.contains("**towel/3**: ") && v.contains("steps; after it:"), "{v}");
+    assert!(v.contains("- left: (") && v.contains("- right: ("), "{v}");
+    assert!(v.contains("**plan** towel/3"), "{v}");
+    assert!(v.contains("- left joints (") && v.contains("- right joints ("), "{v}");
+    assert!(v.contains("nearest limit: left_") && v.contains("deg away"), "{v}");
+    // A code in a comment: `drape explain`.
+    let commented = text.replace("    do flatten", "    // the envelopes: E0406\n    do flatten");
+    c.change(&path, 2, &commented);
+    c.diagnostics(&u);
+    let (l, col) = pos(&commented, "E0406", 0);
+    let h = c.request("textDocument/hover", at(&path, (l, col + 2)));
+    let v = h["contents"]["value"].as_str().unwrap();
+    assert!(v.starts_with("**E0406** `envelope-unreachable` (error)"), "{v}");
+    assert!(v.contains("**Fix**") && v.contains("**Example**"), "{v}");
+    assert!(c.shutdown());
+}
