@@ -10,12 +10,15 @@
 //!   time after the last keystroke);
 //! - **functions**: the same checks called directly (no protocol, no threads).
 //!
+//! Then the same for a module, `strategies/common.drape`, which is checked with the whole library
+//! (its routines are checked where the strategies call them).
+//!
 //! Asserts nothing about time.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use drape_lsp::diagnostics::{check_file, compile_file, to_lsp};
+use drape_lsp::diagnostics::{check_file, check_paths, check_scope, compile_file, compile_paths, to_lsp};
 use drape_lsp::workspace::{Document, Overlay, Workspace};
 use lsp_server::{Connection, Message, Notification, Request};
 use serde_json::json;
@@ -117,6 +120,32 @@ fn main() {
     summary("functions: front end", &front, 20.0);
     summary("functions: kinematics", &kin, 300.0);
 
+    // ---- a module: `common.drape` is checked with the whole library (its routines are checked
+    // where the 50 strategies call them); a comment typed into `lay_down`.
+    let common = path.parent().and_then(Path::parent).expect("the library").join("common.drape");
+    let ctext = std::fs::read_to_string(&common).expect("common.drape");
+    let at = ctext.find("    release both").expect("lay_down releases both") + "    release both".len();
+    let (mut mfront, mut mkin) = (Vec::new(), Vec::new());
+    let curl = lsp_types::Url::from_file_path(&common).expect("absolute");
+    for n in [4, 8, 12, 16, 20] {
+        let mut t = ctext.clone();
+        t.insert_str(at, &" // both grippers at once"[..n]);
+        let t0 = Instant::now();
+        let doc = Document::new(curl.clone(), n as i32, t, None);
+        let overlay: Overlay = [(common.clone(), doc.text.clone())].into_iter().collect();
+        let scope = check_scope(&common, &doc.index);
+        let report = check_paths(&overlay, &scope, Some(&target));
+        let _ = to_lsp(&report, &common, &doc.text, &doc.lines, &doc.index);
+        mfront.push(t0.elapsed().as_secs_f64() * 1e3);
+        let t1 = Instant::now();
+        let c = compile_paths(&overlay, &scope, &target);
+        let _ = to_lsp(&c.report, &common, &doc.text, &doc.lines, &doc.index);
+        mkin.push(t1.elapsed().as_secs_f64() * 1e3);
+    }
+    println!("a module, strategies/common.drape (checked with the library's 50 strategies):");
+    summary("functions: front end", &mfront, 20.0);
+    summary("functions: kinematics", &mkin, 300.0);
+
     // ---- server
     let (server, client) = Connection::memory();
     let config = drape_lsp::Config { debounce: Duration::ZERO, kinematics: true };
@@ -168,6 +197,7 @@ fn main() {
             skin.push(t0.elapsed().as_secs_f64() * 1e3);
         }
     }
+    println!("strategies/towel/3.drape through the server (didChange to publishDiagnostics; no debounce):");
     summary("server: front end", &sfront, 20.0);
     summary("server: kinematics", &skin, 300.0);
     send(Message::Request(Request::new(2.into(), "shutdown".into(), json!(null))));

@@ -34,18 +34,36 @@ pub struct Fix {
 }
 
 /// The front-end checks of one file (with the modules it imports), as `drape check --no-kinematics
-/// FILE` runs them, on the documents' texts. `workcell`: the library's (table points).
+/// FILE` runs them, on the documents' texts. `target`: the library's (its table points).
 pub fn check_file(overlay: &Overlay, path: &Path, target: Option<&Target>) -> Report {
+    check_paths(overlay, &[path.to_path_buf()], target)
+}
+
+/// The front-end checks of files and folders, on the documents' texts.
+pub fn check_paths(overlay: &Overlay, paths: &[PathBuf], target: Option<&Target>) -> Report {
     let options = Options { workcell: target.map(|t| t.workcell.clone()), ..Options::default() };
-    check_with(&OverlayLoader { overlay }, &[path.to_path_buf()], &options)
+    check_with(&OverlayLoader { overlay }, paths, &options)
 }
 
 /// The front end and the kinematic checks of one file against `target`, as `drape check FILE`.
 pub fn compile_file(overlay: &Overlay, path: &Path, target: &Target) -> Compiled {
+    compile_paths(overlay, &[path.to_path_buf()], target)
+}
+
+/// The front end and the kinematic checks of files and folders against `target`.
+pub fn compile_paths(overlay: &Overlay, paths: &[PathBuf], target: &Target) -> Compiled {
     let t0 = std::time::Instant::now();
-    let report = check_file(overlay, path, Some(target));
+    let report = check_paths(overlay, paths, Some(target));
     let front = t0.elapsed().as_secs_f64();
     compile_report(report, &Options::default(), target, front)
+}
+
+/// What checking the document at `path` means: a strategy file is checked with the modules it
+/// imports; a module (no `strategy`) with the whole library it belongs to, since its routines are
+/// checked where strategies call them.
+pub fn check_scope(path: &Path, index: &FileIndex) -> Vec<PathBuf> {
+    let module = index.ast.is_some() && !index.defs.iter().any(|d| d.kind == crate::index::DefKind::Strategy);
+    if module { vec![crate::workspace::library_root(path)] } else { vec![path.to_path_buf()] }
 }
 
 /// The diagnostics of `report` that belong in the document at `path` (canonical): those placed in
@@ -136,7 +154,9 @@ pub fn to_lsp(report: &Report, path: &Path, text: &str, lines: &LineIndex, index
         let import = index.imports.iter().find(|i| {
             path.parent().is_some_and(|dir| dir.ancestors().any(|d| canon(&d.join(i.relative_path())) == module))
         });
-        let range = import.map(|i| lines.range(text, i.path_span)).unwrap_or_default();
+        // Only for modules this file imports (checking a module checks the library's strategies).
+        let Some(import) = import else { continue };
+        let range = lines.range(text, import.path_span);
         let name = module.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         let uri = path_to_uri(&module);
         let related = uri.map(|uri| {
@@ -163,6 +183,46 @@ pub fn to_lsp(report: &Report, path: &Path, text: &str, lines: &LineIndex, index
     for p in &report.io_problems {
         if canon(&p.path) == path || report.sources.is_empty() {
             out.push(Published { diagnostic: plain_error(Range::default(), &p.message), fix: None });
+        }
+    }
+    merge_duplicates(out)
+}
+
+/// One diagnostic per place, code and message: a routine's problem found through many strategies
+/// (each with its own call site) is shown once, with the call sites as related information.
+fn merge_duplicates(all: Vec<Published>) -> Vec<Published> {
+    const MAX_RELATED: usize = 8;
+    let mut out: Vec<Published> = Vec::new();
+    let mut more: Vec<usize> = Vec::new();
+    for p in all {
+        let d = &p.diagnostic;
+        let same = out.iter().position(|o| {
+            let e = &o.diagnostic;
+            e.range == d.range && e.code == d.code && e.message == d.message
+        });
+        match same {
+            Some(i) => {
+                let related = out[i].diagnostic.related_information.get_or_insert_with(Vec::new);
+                for r in d.related_information.iter().flatten() {
+                    if related.contains(r) {
+                        continue;
+                    }
+                    if related.len() < MAX_RELATED {
+                        related.push(r.clone());
+                    } else {
+                        more[i] += 1;
+                    }
+                }
+            }
+            None => {
+                out.push(p);
+                more.push(0);
+            }
+        }
+    }
+    for (p, n) in out.iter_mut().zip(more) {
+        if n > 0 {
+            p.diagnostic.message.push_str(&format!("\nnote: found through {n} more call sites than listed"));
         }
     }
     out

@@ -176,7 +176,13 @@ pub struct Analysis {
     pub strategies: Vec<CheckedStrategy>,
     /// The plans of the last kinematic check (joints at each waypoint).
     pub plans: Vec<Plan>,
+    /// The document in the report the strategies come from.
+    pub file: Option<drape_grammar::diagnostics::FileId>,
 }
+
+/// At most this many strategies are described in a statement's hover (a routine of a module is
+/// run by every strategy of the library).
+const MAX_STRATEGIES: usize = 3;
 
 /// Markdown for hover over `offset`.
 pub fn hover(
@@ -404,34 +410,43 @@ fn arm_pose_text(p: &ArmPose) -> String {
 /// its last waypoint with the margin to the nearest joint limit.
 fn step_hover(path: &Path, doc: &Document, analysis: &Analysis, target: Option<&Target>, span: Span) -> Option<String> {
     let mut s = String::new();
+    let (mut described, mut more) = (0, 0);
     for strategy in &analysis.strategies {
-        let matches = |r: &drape_compiler::ir::SourceRef| r.span == span;
+        let matches = |r: &drape_compiler::ir::SourceRef| r.span == span && Some(r.file) == analysis.file;
+        // The statement's own steps, or those of the routine a `do` here runs.
         let own = strategy
             .steps
             .iter()
-            .filter(|st| {
-                (st.called_from.is_empty() && matches(&st.source)) || st.called_from.first().is_some_and(matches)
-            })
+            .filter(|st| matches(&st.source) || st.called_from.iter().any(matches))
             .collect::<Vec<_>>();
+        let starts = matches(&strategy.start.source);
+        if own.is_empty() && !starts {
+            continue;
+        }
+        if described == MAX_STRATEGIES {
+            more += 1;
+            continue;
+        }
+        described += 1;
         if let Some(last) = own.last() {
-            let _ = writeln!(
-                s,
-                "**{}**: {} step{}; after it:\n",
-                strategy.id,
-                own.len(),
-                if own.len() == 1 { "" } else { "s" }
-            );
+            let steps = if own.len() == 1 { "" } else { "s" };
+            let _ = writeln!(s, "**{}**: {} step{steps}; after it:\n", strategy.id, own.len());
             for (arm, st) in [("left", &last.after.left), ("right", &last.after.right)] {
-                let _ =
-                    writeln!(s, "- {arm}: {}{}", arm_pose_text(&st.pose), if st.holding { ", holding" } else { "" });
+                let holding = if st.holding { ", holding" } else { "" };
+                let _ = writeln!(s, "- {arm}: {}{holding}", arm_pose_text(&st.pose));
             }
-        } else if strategy.start.source.span == span {
+        } else {
             let _ = writeln!(s, "**{}** starts with:\n", strategy.id);
             let _ = writeln!(s, "- left: {}", arm_pose_text(&strategy.start.poses.left));
             let _ = writeln!(s, "- right: {}", arm_pose_text(&strategy.start.poses.right));
         }
+        s.push('\n');
+    }
+    if more > 0 {
+        let _ = writeln!(s, "and {more} more strateg{} that run it\n", if more == 1 { "y" } else { "ies" });
     }
     let start = doc.lines.position(&doc.text, span.start);
+    let mut plans_described = 0;
     for plan in &analysis.plans {
         let steps: Vec<&plan::Step> = plan
             .steps
@@ -442,10 +457,21 @@ fn step_hover(path: &Path, doc: &Document, analysis: &Analysis, target: Option<&
                         && sp.line == start.line + 1
                         && sp.column == column_chars(doc, span.start)
                 };
-                here(&st.span) || st.span.called_from.as_deref().is_some_and(here)
+                let mut at = Some(&st.span);
+                while let Some(sp) = at {
+                    if here(sp) {
+                        return true;
+                    }
+                    at = sp.called_from.as_deref();
+                }
+                false
             })
             .collect();
         let Some(last) = steps.last() else { continue };
+        if plans_described == MAX_STRATEGIES {
+            break;
+        }
+        plans_described += 1;
         // Each arm's joints at the end of the statement: its last waypoint up to there.
         let mut joints: [Option<[f64; 7]>; 2] = [Some(plan.start.joints.left), Some(plan.start.joints.right)];
         for a in plan.steps.iter().take_while(|st| st.index <= last.index).flat_map(|st| &st.actions) {

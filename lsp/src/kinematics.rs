@@ -14,7 +14,7 @@ use drape_compiler::Target;
 use drape_compiler::plan::Plan;
 use lsp_types::Url;
 
-use crate::diagnostics::{Published, compile_file, plain_error, to_lsp};
+use crate::diagnostics::{Published, compile_paths, plain_error, to_lsp};
 use crate::index::FileIndex;
 use crate::text::LineIndex;
 use crate::workspace::Overlay;
@@ -23,6 +23,8 @@ use crate::workspace::Overlay;
 pub struct Job {
     /// The document (canonical path).
     pub path: PathBuf,
+    /// What to compile for it ([`crate::diagnostics::check_scope`]).
+    pub paths: Vec<PathBuf>,
     /// Its URI.
     pub uri: Url,
     /// The version this job checks.
@@ -116,7 +118,7 @@ pub fn spawn(delay: Duration, versions: Versions) -> (Sender<Job>, Receiver<Outc
 /// Compiles one job's document.
 pub fn run(job: Job) -> Outcome {
     let t0 = Instant::now();
-    let compiled = compile_file(&job.overlay, &job.path, &job.target);
+    let compiled = compile_paths(&job.overlay, &job.paths, &job.target);
     let text = job.overlay.get(&job.path).cloned().unwrap_or_else(|| "".into());
     let lines = LineIndex::new(&text);
     let diagnostics = to_lsp(&compiled.report, &job.path, &text, &lines, &job.index);

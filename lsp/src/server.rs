@@ -19,7 +19,7 @@ use lsp_types::{
     WorkspaceEdit, notification as n, request as r,
 };
 
-use crate::diagnostics::{Published, check_file, plain_error, to_lsp};
+use crate::diagnostics::{Published, check_paths, check_scope, plain_error, to_lsp};
 use crate::features::{self, Analysis};
 use crate::kinematics::{self, Job, Outcome, Versions};
 use crate::text::{canon, uri_to_path};
@@ -403,7 +403,8 @@ impl Server {
         }
         let target = self.ws.target(path);
         let overlay = self.ws.overlay();
-        let report = check_file(&overlay, path, target.as_ref().ok().map(|t| &**t));
+        let paths = check_scope(path, &doc.index);
+        let report = check_paths(&overlay, &paths, target.as_ref().ok().map(|t| &**t));
         let mut front = to_lsp(&report, path, &doc.text, &doc.lines, &doc.index);
         if let Err(why) = &target {
             front.push(Published {
@@ -416,6 +417,7 @@ impl Server {
         st.front = front;
         st.target = target.as_ref().ok().cloned();
         st.analysis.strategies = report.strategies.clone();
+        st.analysis.file = report.sources.iter().find(|(_, f)| canon(f.path()) == path).map(|(id, _)| id);
         if !clean {
             st.kinematic.clear();
             st.analysis.plans.clear();
@@ -431,6 +433,7 @@ impl Server {
         {
             let _ = jobs.send(Job {
                 path: path.to_path_buf(),
+                paths,
                 uri: doc.uri.clone(),
                 version: generation,
                 overlay,

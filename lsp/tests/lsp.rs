@@ -601,3 +601,57 @@ fn hover_shows_joints_and_limits_after_the_kinematic_check() {
     assert!(v.contains("**Fix**") && v.contains("**Example**"), "{v}");
     assert!(c.shutdown());
 }
+
+#[test]
+fn a_module_is_checked_through_the_strategies_that_run_its_routines() {
+    let common = repo().join("strategies/common.drape");
+    let text = std::fs::read_to_string(&common).unwrap();
+    let u = uri(&common);
+    let mut c = Client::start();
+    c.open(&common, &text);
+    assert_eq!(c.diagnostics(&u)["diagnostics"], json!([]));
+    wait_log(&mut c, "kinematic checks of");
+    assert_eq!(c.diagnostics(&u)["diagnostics"], json!([]), "the library compiles");
+    // Hover on a routine's statement: the designed poses in the first strategies that run it.
+    let h = c.request("textDocument/hover", at(&common, pos(&text, "release right", 0)));
+    let v = h["contents"]["value"].as_str().unwrap();
+    assert!(v.contains("**jeans/1**: 1 step; after it:") && v.contains("and 47 more strategies that run it"), "{v}");
+
+    // Without `release right`, `grasp right` finds the right gripper closed: a front-end error
+    // only the strategies' expansion of `flatten` finds, shown once in the routine.
+    let held = text.replacen("    release right\n", "", 1);
+    c.change(&common, 2, &held);
+    let p = c.diagnostics(&u);
+    assert_eq!(p["version"], 2);
+    // (Both grippers then hold through `lay_down`'s stretch: E0310, once per shape's limit.)
+    let mut found = codes(&p);
+    found.dedup();
+    assert_eq!(found, ["E0310", "E0303"], "{p}");
+    let d = p["diagnostics"].as_array().unwrap().iter().find(|d| d["code"] == "E0303").unwrap();
+    let (l, col) = pos(&held, "grasp right at left", 0);
+    assert_eq!(d["range"]["start"], json!({"line": l, "character": col + 6}), "{d}");
+    let related = d["relatedInformation"].as_array().unwrap();
+    assert_eq!(related.len(), 8, "call sites, at most 8: {d}");
+    assert!(related.iter().all(|r| r["location"]["uri"].as_str().unwrap().contains("/strategies/jeans/")), "{d}");
+    assert!(d["message"].as_str().unwrap().contains("note: found through 92 more call sites than listed"), "{d}");
+
+    // A kinematic error in `lay_down`: once, after the library-wide kinematic check.
+    let high = text.replace("move both by (10 cm, 0, 10 cm)", "move both by (10 cm, 0, 150 cm)");
+    c.change(&common, 3, &high);
+    assert_eq!(c.diagnostics(&u)["diagnostics"], json!([]), "the front end is happy");
+    wait_log(&mut c, "kinematic checks of");
+    let p = c.diagnostics(&u);
+    assert_eq!(p["version"], 3);
+    let kin: Vec<&Value> = p["diagnostics"].as_array().unwrap().iter().collect();
+    assert!(!kin.is_empty(), "{p}");
+    // E0401 on the edited statement (the stretch's range check, which verifies the motions after
+    // it, may fail too: E0406), all in `lay_down`.
+    let line = pos(&high, "move both by (10 cm, 0, 150 cm)", 0).0;
+    assert!(kin.iter().any(|d| d["code"] == "E0401" && d["range"]["start"]["line"] == line), "{p}");
+    let routine = pos(&high, "routine lay_down", 0).0;
+    assert!(kin.iter().all(|d| d["range"]["start"]["line"].as_u64().unwrap() > routine as u64), "{p}");
+    let mut keys: Vec<String> = kin.iter().map(|d| format!("{} {}", d["code"], d["message"])).collect();
+    keys.dedup();
+    assert_eq!(keys.len(), kin.len(), "no duplicates: {p}");
+    assert!(c.shutdown());
+}
