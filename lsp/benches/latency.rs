@@ -166,7 +166,7 @@ fn main() {
             let m = client.receiver.recv_timeout(Duration::from_secs(60)).ok()?;
             let Message::Notification(n) = m else { continue };
             if n.method == "window/logMessage"
-                && n.params["message"].as_str().is_some_and(|s| s.contains("kinematic checks of"))
+                && n.params["message"].as_str().is_some_and(|s| s.contains("checked the kinematics of"))
             {
                 logged = true;
             }

@@ -1,8 +1,9 @@
 //! The kinematic checks off the main loop: one worker thread compiles a document (IK, limits,
 //! collisions, clearances, envelopes) some time after its last change, and drops the work a newer
 //! version of the document makes stale: a job waiting for its quiet time is replaced by the newer
-//! one, a job that became stale before it starts is skipped, and a result that is stale when it
-//! is done is discarded.
+//! one, a job that became stale before it starts is skipped, a running one stops between two
+//! batches of strategies (a module's check lowers the whole library), and a result that is stale
+//! when it is done is discarded.
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -14,7 +15,9 @@ use drape_compiler::Target;
 use drape_compiler::plan::Plan;
 use lsp_types::Url;
 
-use crate::diagnostics::{Published, compile_paths, plain_error, to_lsp};
+use rayon::prelude::*;
+
+use crate::diagnostics::{Published, check_paths, plain_error, to_lsp};
 use crate::index::FileIndex;
 use crate::text::LineIndex;
 use crate::workspace::Overlay;
@@ -51,6 +54,8 @@ pub struct Outcome {
     pub plans: Vec<Plan>,
     /// Seconds the compile took.
     pub seconds: f64,
+    /// Given up because the document changed: how many of how many strategies were lowered.
+    pub cancelled: Option<(usize, usize)>,
 }
 
 /// The latest version of each document, shared with the worker so that it can tell stale work.
@@ -90,8 +95,9 @@ pub fn spawn(delay: Duration, versions: Versions) -> (Sender<Job>, Receiver<Outc
                     continue;
                 }
                 let (path, uri, version) = (job.path.clone(), job.uri.clone(), job.version);
+                let still = || current(&versions, &path, version);
                 // A panic in the compiler is a bug to report, not a reason to stop checking.
-                let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(job))).unwrap_or_else(|_| {
+                let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(job, &still))).unwrap_or_else(|_| {
                     let message = "the kinematic checks failed inside the compiler (a bug: please report it with this file); front-end diagnostics only";
                     Outcome {
                         path,
@@ -100,9 +106,11 @@ pub fn spawn(delay: Duration, versions: Versions) -> (Sender<Job>, Receiver<Outc
                         diagnostics: vec![Published { diagnostic: plain_error(Default::default(), message), fix: None }],
                         plans: Vec::new(),
                         seconds: 0.0,
+                        cancelled: None,
                     }
                 });
-                if current(&versions, &outcome.path, outcome.version) && out_tx.send(outcome).is_err() {
+                // Stale or cancelled ones too: the main loop logs them and publishes only current ones.
+                if out_tx.send(outcome).is_err() {
                     return;
                 }
             }
@@ -115,19 +123,49 @@ pub fn spawn(delay: Duration, versions: Versions) -> (Sender<Job>, Receiver<Outc
     (job_tx, out_rx)
 }
 
-/// Compiles one job's document.
-pub fn run(job: Job) -> Outcome {
+/// Compiles one job's document: the front end, then the strategies lowered a few at a time (as
+/// many as there are threads, in parallel), giving up between two batches once `current` says a
+/// newer version exists.
+pub fn run(job: Job, current: &dyn Fn() -> bool) -> Outcome {
     let t0 = Instant::now();
-    let compiled = compile_paths(&job.overlay, &job.paths, &job.target);
+    let mut report = check_paths(&job.overlay, &job.paths, Some(&job.target));
+    let options = drape_compiler::BackendOptions::default();
+    let total = report.strategies.len();
+    let batch = rayon::current_num_threads().max(1);
+    let mut diagnostics = Vec::new();
+    let mut plans = Vec::new();
+    let mut done = 0;
+    for chunk in report.strategies.chunks(batch) {
+        if !current() {
+            return Outcome {
+                path: job.path,
+                uri: job.uri,
+                version: job.version,
+                diagnostics: Vec::new(),
+                plans: Vec::new(),
+                seconds: t0.elapsed().as_secs_f64(),
+                cancelled: Some((done, total)),
+            };
+        }
+        let lowered: Vec<_> =
+            chunk.par_iter().map(|s| drape_compiler::lower_strategy(s, &report, &job.target, &options)).collect();
+        for l in lowered {
+            diagnostics.extend(l.diagnostics);
+            plans.extend(l.plan);
+        }
+        done += chunk.len();
+    }
+    report.extend_diagnostics(diagnostics);
     let text = job.overlay.get(&job.path).cloned().unwrap_or_else(|| "".into());
     let lines = LineIndex::new(&text);
-    let diagnostics = to_lsp(&compiled.report, &job.path, &text, &lines, &job.index);
+    let diagnostics = to_lsp(&report, &job.path, &text, &lines, &job.index);
     Outcome {
         path: job.path,
         uri: job.uri,
         version: job.version,
         diagnostics,
-        plans: compiled.plans,
+        plans,
         seconds: t0.elapsed().as_secs_f64(),
+        cancelled: None,
     }
 }

@@ -455,8 +455,17 @@ impl Server {
 
     fn on_outcome(&mut self, o: Outcome) {
         let current = self.versions.lock().map(|v| v.get(&o.path) == Some(&o.version)).unwrap_or(false);
+        if let Some((done, total)) = o.cancelled {
+            return self.log(format!(
+                "drape lsp: cancelled the kinematic check of {} after {done} of {total} strategies: the text changed",
+                o.path.display()
+            ));
+        }
         if !current {
-            return;
+            return self.log(format!(
+                "drape lsp: discarded the kinematic check of {}: the text changed while it ran",
+                o.path.display()
+            ));
         }
         let Some(st) = self.state.get_mut(&o.path) else { return };
         let front: Vec<&lsp_types::Diagnostic> = st.front.iter().map(|p| &p.diagnostic).collect();
@@ -464,7 +473,7 @@ impl Server {
         st.analysis.plans = o.plans;
         let errors = st.kinematic.iter().filter(|p| p.diagnostic.severity == Some(DiagnosticSeverity::ERROR)).count();
         self.log(format!(
-            "drape lsp: kinematic checks of {} in {:.0} ms: {errors} error(s)",
+            "drape lsp: checked the kinematics of {} in {:.0} ms: {errors} error(s)",
             o.path.display(),
             o.seconds * 1000.0
         ));

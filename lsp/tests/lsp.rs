@@ -154,7 +154,7 @@ fn diagnostics_follow_the_text_with_codes_ranges_and_fixes() {
     // The library strategy is clean: front end at once, then the kinematic check.
     let front = c.diagnostics(&u);
     assert_eq!(front["diagnostics"], json!([]), "{front}");
-    wait_log(&mut c, "kinematic checks of");
+    wait_log(&mut c, "checked the kinematics of");
     let kin = c.diagnostics(&u);
     assert_eq!(kin["diagnostics"], json!([]), "{kin}");
 
@@ -185,7 +185,7 @@ fn diagnostics_follow_the_text_with_codes_ranges_and_fixes() {
     c.change(&path, 3, &text);
     let p = c.diagnostics(&u);
     assert_eq!((p["version"].clone(), p["diagnostics"].clone()), (json!(3), json!([])));
-    wait_log(&mut c, "kinematic checks of");
+    wait_log(&mut c, "checked the kinematics of");
     assert_eq!(c.diagnostics(&u)["diagnostics"], json!([]));
     assert!(c.shutdown(), "shutdown then exit is a clean exit");
 }
@@ -209,7 +209,7 @@ fn kinematic_errors_come_after_the_front_end_and_only_for_the_latest_version() {
         assert_eq!(p["version"], v);
         assert!(codes(&p).is_empty(), "the front end finds nothing: {p}");
     }
-    wait_log(&mut c, "kinematic checks of");
+    wait_log(&mut c, "checked the kinematics of");
     let p = c.diagnostics(&u);
     assert_eq!(p["version"], 6, "the compiled version is the latest: {p}");
     assert!(codes(&p).contains(&"E0401".to_string()), "{p}");
@@ -236,7 +236,7 @@ fn kinematic_errors_come_after_the_front_end_and_only_for_the_latest_version() {
         .iter()
         .filter(|n| {
             n.method == "window/logMessage"
-                && n.params["message"].as_str().unwrap_or("").contains("kinematic checks of")
+                && n.params["message"].as_str().unwrap_or("").contains("checked the kinematics of")
         })
         .count();
     assert_eq!(more, 0, "one kinematic check for the burst: {:#?}", c.inbox);
@@ -580,7 +580,7 @@ fn hover_shows_joints_and_limits_after_the_kinematic_check() {
     let mut c = Client::start();
     c.open(&path, &text);
     c.diagnostics(&u);
-    wait_log(&mut c, "kinematic checks of");
+    wait_log(&mut c, "checked the kinematics of");
     c.diagnostics(&u);
     let h = c.request("textDocument/hover", at(&path, pos(&text, "do flatten", 0)));
     let v = h["contents"]["value"].as_str().unwrap();
@@ -610,7 +610,7 @@ fn a_module_is_checked_through_the_strategies_that_run_its_routines() {
     let mut c = Client::start();
     c.open(&common, &text);
     assert_eq!(c.diagnostics(&u)["diagnostics"], json!([]));
-    wait_log(&mut c, "kinematic checks of");
+    wait_log(&mut c, "checked the kinematics of");
     assert_eq!(c.diagnostics(&u)["diagnostics"], json!([]), "the library compiles");
     // Hover on a routine's statement: the designed poses in the first strategies that run it.
     let h = c.request("textDocument/hover", at(&common, pos(&text, "release right", 0)));
@@ -639,7 +639,7 @@ fn a_module_is_checked_through_the_strategies_that_run_its_routines() {
     let high = text.replace("move both by (10 cm, 0, 10 cm)", "move both by (10 cm, 0, 150 cm)");
     c.change(&common, 3, &high);
     assert_eq!(c.diagnostics(&u)["diagnostics"], json!([]), "the front end is happy");
-    wait_log(&mut c, "kinematic checks of");
+    wait_log(&mut c, "checked the kinematics of");
     let p = c.diagnostics(&u);
     assert_eq!(p["version"], 3);
     let kin: Vec<&Value> = p["diagnostics"].as_array().unwrap().iter().collect();
@@ -653,5 +653,32 @@ fn a_module_is_checked_through_the_strategies_that_run_its_routines() {
     let mut keys: Vec<String> = kin.iter().map(|d| format!("{} {}", d["code"], d["message"])).collect();
     keys.dedup();
     assert_eq!(keys.len(), kin.len(), "no duplicates: {p}");
+    assert!(c.shutdown());
+}
+
+#[test]
+fn a_running_kinematic_check_stops_when_the_text_changes() {
+    // A module's check lowers the library's 50 strategies, a batch at a time: a change while it
+    // runs stops it at the next batch, and only the new version's result is published.
+    let common = repo().join("strategies/common.drape");
+    let text = std::fs::read_to_string(&common).unwrap();
+    let u = uri(&common);
+    let mut c = Client::with(drape_lsp::Config { debounce: Duration::ZERO, kinematics: true });
+    c.open(&common, &text);
+    assert_eq!(c.diagnostics(&u)["version"], 1);
+    // The check of version 1 starts at once; change the text while it runs.
+    std::thread::sleep(Duration::from_millis(150));
+    c.change(&common, 2, &text.replace("const clear = 5 cm", "const clear = 4 cm"));
+    assert_eq!(c.diagnostics(&u)["version"], 2);
+    wait_log(&mut c, "cancelled the kinematic check of");
+    wait_log(&mut c, "checked the kinematics of");
+    let p = c.diagnostics(&u);
+    assert_eq!(p["version"], 2, "{p}");
+    // Version 1 never got a kinematic result.
+    assert!(
+        !c.inbox.iter().any(|n| n.method == "textDocument/publishDiagnostics" && n.params["version"] == 1),
+        "{:#?}",
+        c.inbox
+    );
     assert!(c.shutdown());
 }
