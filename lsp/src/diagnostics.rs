@@ -331,6 +331,45 @@ pub fn uri_or(path: &Path, fallback: &Url) -> Url {
 mod tests {
     use super::*;
 
+    /// The fixes the compiler's own help texts give, on a file only the editor has.
+    #[test]
+    fn fixes_from_the_compilers_help() {
+        let path = PathBuf::from("/nonexistent-drape-lib/x.drape");
+        let text =
+            "const reach = 8 cms\nconst r = 8\npose p = table.near_edj + (0, 0, 1 cm)\n\nroutine go {\n    wait 2\n}\n";
+        let overlay: Overlay = [(path.clone(), std::sync::Arc::from(text))].into_iter().collect();
+        let report = check_file(&overlay, &path, None);
+        let lines = LineIndex::new(text);
+        let index = FileIndex::new(text);
+        let published = to_lsp(&report, &path, text, &lines, &index);
+        let fixes: Vec<(String, String)> = published
+            .iter()
+            .filter_map(|p| {
+                let code = match &p.diagnostic.code {
+                    Some(NumberOrString::String(c)) => c.clone(),
+                    _ => String::new(),
+                };
+                p.fix.as_ref().map(|f| (code, f.edits[0].new_text.clone()))
+            })
+            .collect();
+        let codes: Vec<String> = published
+            .iter()
+            .filter_map(|p| match &p.diagnostic.code {
+                Some(NumberOrString::String(c)) => Some(c.clone()),
+                _ => None,
+            })
+            .collect();
+        assert!(codes.contains(&"E0202".to_string()), "{codes:?}");
+        // `8 cms` -> the compiler's suggestion (`cm/s`: a const expects no kind); `table.near_edj`
+        // -> `near_edge` (the member only); `wait 2` -> `2 s`; `const r = 8` has no fix: its kind
+        // is what its unit would say.
+        assert_eq!(
+            fixes,
+            [("E0204".into(), "cm/s".into()), ("E0201".into(), "near_edge".into()), ("E0202".into(), "2 s".into())],
+            "{published:#?}"
+        );
+    }
+
     #[test]
     fn quoting() {
         assert_eq!(quoted_after("did you mean `lift`?", "did you mean"), Some("lift"));
