@@ -88,7 +88,14 @@ pub fn spawn(delay: Duration, versions: Versions) -> (Sender<Job>, Receiver<Outc
                 Err(RecvTimeoutError::Timeout) => {}
             }
             let now = Instant::now();
-            let due: Vec<PathBuf> = pending.iter().filter(|(_, (_, at))| *at <= now).map(|(p, _)| p.clone()).collect();
+            // Strategies before modules (a module's check lowers the whole library).
+            let mut due: Vec<(usize, PathBuf)> = pending
+                .iter()
+                .filter(|(_, (_, at))| *at <= now)
+                .map(|(p, (j, _))| (usize::from(j.paths.first() != Some(&j.path)), p.clone()))
+                .collect();
+            due.sort();
+            let due: Vec<PathBuf> = due.into_iter().map(|(_, p)| p).collect();
             for path in due {
                 let Some((job, _)) = pending.remove(&path) else { continue };
                 if !current(&versions, &job.path, job.version) {

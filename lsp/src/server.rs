@@ -52,6 +52,8 @@ struct DocState {
     analysis: Analysis,
     /// The library's target.
     target: Option<Arc<Target>>,
+    /// The modules it imports, directly or not (a change to one of them rechecks it).
+    imports: Vec<PathBuf>,
 }
 
 struct Server {
@@ -377,7 +379,14 @@ impl Server {
         };
         let previous = self.ws.docs.get(&path).map(|d| d.index.clone());
         self.ws.docs.insert(path.clone(), Document::new(uri, version, text, previous));
-        let mut others: Vec<PathBuf> = self.ws.docs.keys().filter(|p| **p != path).cloned().collect();
+        // The other open documents that import this one (directly or not) change with it.
+        let mut others: Vec<PathBuf> = self
+            .ws
+            .docs
+            .keys()
+            .filter(|p| **p != path && self.state.get(*p).is_some_and(|st| st.imports.contains(&path)))
+            .cloned()
+            .collect();
         others.sort();
         self.check(&path);
         for p in others {
@@ -412,12 +421,23 @@ impl Server {
                 fix: None,
             });
         }
-        let clean = !report.has_errors() && target.is_ok();
+        // Clean: nothing this document shows is an error (a module's library may have errors
+        // elsewhere; its strategies that pass are still lowered).
+        let clean = target.is_ok() && !front.iter().any(|p| p.diagnostic.severity == Some(DiagnosticSeverity::ERROR));
+        let file = report.sources.iter().find(|(_, f)| canon(f.path()) == path).map(|(id, _)| id);
+        let imports: Vec<PathBuf> = file
+            .and_then(|f| report.imports.get(f.0 as usize))
+            .into_iter()
+            .flatten()
+            .skip(1)
+            .filter_map(|m| report.sources.get(*m).map(|s| canon(s.path())))
+            .collect();
         let st = self.state.entry(path.to_path_buf()).or_default();
         st.front = front;
         st.target = target.as_ref().ok().cloned();
         st.analysis.strategies = report.strategies.clone();
-        st.analysis.file = report.sources.iter().find(|(_, f)| canon(f.path()) == path).map(|(id, _)| id);
+        st.analysis.file = file;
+        st.imports = imports;
         if !clean {
             st.kinematic.clear();
             st.analysis.plans.clear();

@@ -682,3 +682,36 @@ fn a_running_kinematic_check_stops_when_the_text_changes() {
     );
     assert!(c.shutdown());
 }
+
+#[test]
+fn a_change_rechecks_the_open_documents_that_import_it() {
+    let root = repo().join("strategies");
+    let (t3, t1, common) = (root.join("towel/3.drape"), root.join("towel/1.drape"), root.join("common.drape"));
+    let mut c = Client::with(drape_lsp::Config { debounce: Duration::from_millis(50), kinematics: false });
+    for p in [&t3, &t1, &common] {
+        c.open(p, &std::fs::read_to_string(p).unwrap());
+        c.diagnostics(&uri(p));
+    }
+    let published = |c: &mut Client| -> Vec<String> {
+        // A request answered means every notification before it was handled.
+        c.request("textDocument/documentSymbol", json!({"textDocument": {"uri": uri(&t3)}}));
+        let got = c
+            .inbox
+            .iter()
+            .filter(|n| n.method == "textDocument/publishDiagnostics")
+            .map(|n| n.params["uri"].as_str().unwrap().rsplit("strategies/").next().unwrap().to_string())
+            .collect();
+        c.inbox.clear();
+        got
+    };
+    published(&mut c);
+    // A strategy: only itself (nothing imports it).
+    let text = std::fs::read_to_string(&t3).unwrap();
+    c.change(&t3, 2, &format!("{text}// more\n"));
+    assert_eq!(published(&mut c), ["towel/3.drape"]);
+    // The module: itself, then the two open strategies that import it.
+    let ctext = std::fs::read_to_string(&common).unwrap();
+    c.change(&common, 2, &ctext.replace("const clear = 5 cm", "const clear = 5.5 cm"));
+    assert_eq!(published(&mut c), ["common.drape", "towel/1.drape", "towel/3.drape"]);
+    assert!(c.shutdown());
+}
