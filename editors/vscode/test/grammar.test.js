@@ -77,6 +77,8 @@ async function main() {
         ['    stretch to 90% of span along y at 10 cm/s', ['constant.numeric.percent.drape', 'constant.language.axis.drape', 'keyword.other.unit.drape']],
         ['    do lay_down // the lay-down', ['entity.name.function.call.drape', 'comment.line.double-slash.drape']],
         ['/// Docs.', ['comment.line.documentation.drape']],
+        ['    start right holds at present', ['variable.other.pose.drape']],
+        ['    move left to lift + (0, 15 cm, 0) pointing down', ['variable.other.pose.drape', 'constant.language.direction.drape']],
         ['use common::{lift, reach}', ['keyword.control.import.drape', 'punctuation.separator.namespace.drape', 'variable.other.drape']],
     ];
     for (const [line, want] of expect) {
