@@ -398,7 +398,20 @@ fn fmt_m(p: [f64; 3]) -> String {
 fn arm_pose_text(p: &ArmPose) -> String {
     let o = match p.orientation {
         IrOrientation::Free => String::new(),
-        IrOrientation::Axis { axis } => format!(", pointing ({:.2}, {:.2}, {:.2})", axis[0], axis[1], axis[2]),
+        IrOrientation::Axis { axis } => {
+            let words = [
+                drape_grammar::ast::DirWord::Up,
+                drape_grammar::ast::DirWord::Down,
+                drape_grammar::ast::DirWord::Forward,
+                drape_grammar::ast::DirWord::Back,
+                drape_grammar::ast::DirWord::Left,
+                drape_grammar::ast::DirWord::Right,
+            ];
+            match words.iter().find(|w| (0..3).all(|k| (w.vector()[k] - axis[k]).abs() < 1e-9)) {
+                Some(w) => format!(", pointing {}", w.as_str()),
+                None => format!(", pointing ({:.2}, {:.2}, {:.2})", axis[0], axis[1], axis[2]),
+            }
+        }
         IrOrientation::Fixed { quaternion: q } => {
             format!(", quat ({:.3}, {:.3}, {:.3}, {:.3})", q[0], q[1], q[2], q[3])
         }
@@ -488,8 +501,11 @@ fn step_hover(path: &Path, doc: &Document, analysis: &Analysis, target: Option<&
         }
         let _ = writeln!(
             s,
-            "\n**plan** {}: {:.1} s from the start, {:.1} s long",
-            plan.header.strategy, last.start_time, last.duration
+            "\n**plan** {}: {:.1} s to {:.1} s of {:.1} s; at the end of it:",
+            plan.header.strategy,
+            steps.first().map_or(last.start_time, |f| f.start_time),
+            last.start_time + last.duration,
+            plan.header.duration
         );
         for (k, arm) in [Arm::Left, Arm::Right].into_iter().enumerate() {
             let Some(q) = joints[k] else { continue };
