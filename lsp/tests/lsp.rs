@@ -275,7 +275,10 @@ fn hover_definition_references_symbols_completion() {
     let (l, col) = pos(&ctext, "fine_tune bottom", 0);
     let h = c.request("textDocument/hover", at(&common, (l, col + 11)));
     let v = h["contents"]["value"].as_str().unwrap();
-    assert!(v.contains("takes the lowest point") && v.contains("(20 cm, 25 cm, 27 cm)"), "{v}");
+    // The region as the library writes it.
+    let region = ctext.split("tune bottom = pick lowest search ").nth(1).and_then(|r| r.split_inclusive(')').next());
+    let region = region.expect("common.drape declares `tune bottom` with a search box");
+    assert!(v.contains("takes the lowest point") && v.contains(region), "{v}");
     // A const.
     let (l, col) = pos(&ctext, "by reach", 0);
     let v = c.request("textDocument/hover", at(&common, (l, col + 4)));
