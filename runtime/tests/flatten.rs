@@ -63,7 +63,7 @@ fn adjacent_corners(flat: [f64; 2], size: [f64; 2]) -> Vec<[f64; 2]> {
     corners.into_iter().filter(|c| (c[0] == held[0]) != (c[1] == held[1])).collect()
 }
 
-/// Towel #3 (50 x 80 cm) lifted by configuration 7: the library's `flatten` regrasps the lowest
+/// Towel #4 (30 x 50 cm) lifted by configuration 6: the library's `flatten` regrasps the lowest
 /// point and the far end of the lowest edge, both measured on the simulated depth camera's cloud,
 /// and lays the garment down along that edge with both grippers opening together.
 #[test]
@@ -71,11 +71,11 @@ fn the_library_grasps_two_corners_of_one_edge_and_lays_the_towel_flat() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../strategies");
     let target = Target::load(&dir.join("workcell.ron")).unwrap();
     let (library, _) = Library::compile(std::slice::from_ref(&dir), &target);
-    let id = StrategyId { shape: Shape::Towel, configuration: Configuration::new(7).unwrap() };
-    let plan = library.get(id).expect("towel/7 is in the library and passes its checks");
+    let id = StrategyId { shape: Shape::Towel, configuration: Configuration::new(6).unwrap() };
+    let plan = library.get(id).expect("towel/6 is in the library and passes its checks");
     let scene = SimScene {
         shape: Shape::Towel,
-        garment: drape_sim::GarmentRef::Catalogue(3),
+        garment: drape_sim::GarmentRef::Catalogue(4),
         configuration: id.configuration,
         seed: 1,
         lift_arm: Arm::Right,
