@@ -217,10 +217,9 @@ pub fn pick(
     holder: Option<[f64; 3]>,
 ) -> Result<([f64; 3], [f64; 3]), FineTuneError> {
     let candidates: Vec<&[f64; 3]> = garment.iter().filter(|p| in_search(slot, p)).collect();
-    let lowest = candidates.iter().min_by(|a, b| a[2].total_cmp(&b[2])).copied().copied();
     // The corner's edge starts at the garment's lowest point, wherever it is: a search region cut
     // above the table (where the fingers clear it) must not make its floor the garment's bottom.
-    let garment_lowest = garment.iter().min_by(|a, b| a[2].total_cmp(&b[2])).copied().or(lowest);
+    let garment_lowest = garment.iter().min_by(|a, b| a[2].total_cmp(&b[2])).copied();
     // The corner's band: a fraction of the hanging depth below the gripper that holds the garment
     // (or below the highest candidate without one).
     let top = holder.map(|h| h[2]).unwrap_or_else(|| candidates.iter().map(|p| p[2]).fold(f64::MIN, f64::max));
