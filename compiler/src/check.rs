@@ -48,6 +48,10 @@ pub struct Report {
     pub diagnostics: Vec<Diagnostic>,
     /// The strategies that passed every check, in file order.
     pub strategies: Vec<CheckedStrategy>,
+    /// The strategies the front end found errors in (in their statements, their imports or their
+    /// id) but could still lower whole: never planned, but the back end runs its kinematic checks
+    /// on them too, so that one run reports every problem.
+    pub with_errors: Vec<CheckedStrategy>,
     /// Paths that could not be read (missing paths given on the command line, unreadable files).
     pub io_problems: Vec<IoProblem>,
     /// For each file of `sources` (by [`FileId`] index): the file and every module it imports,
@@ -113,24 +117,27 @@ pub fn check_with(loader: &dyn Loader, paths: &[PathBuf], options: &Options) -> 
             let before = db.error_count();
             let result = crate::lower::lower_strategy(&mut db, &mut memo, file, item, id);
             let clean = db.error_count() == before;
-            lowered.push((file, item, id, result.filter(|_| clean)));
+            lowered.push((file, id, result, clean));
         }
     }
     db.library_rules(options);
     db.unused_imports();
     let duplicates = db.duplicate_ids.clone();
-    for (file, _item, id, result) in lowered {
+    let mut with_errors = Vec::new();
+    for (file, id, result, clean) in lowered {
         let Some(strategy) = result else { continue };
         let closure_clean = db.closure(file).iter().all(|f| !definition_errors.contains(f));
         let duplicated = id.is_some_and(|id| duplicates.contains(&id));
-        if closure_clean && !duplicated {
+        if clean && closure_clean && !duplicated {
             strategies.push(strategy);
+        } else {
+            with_errors.push(strategy);
         }
     }
     let imports = (0..db.files.len()).map(|f| db.closure(FileId(f as u32))).collect();
     let Db { sources, mut diagnostics, io_problems, .. } = db;
     sort_diagnostics(&mut diagnostics, &sources);
-    Report { sources, diagnostics, strategies, io_problems, imports }
+    Report { sources, diagnostics, strategies, with_errors, io_problems, imports }
 }
 
 // ------------------------------------------------------------------------------------------ the db

@@ -103,6 +103,14 @@ impl<'a, 'l> Lowerer<'a, 'l> {
         self.complete = false;
     }
 
+    /// Reports a broken rule after which the lowered strategy is still whole (a release too high,
+    /// a stretch too far): it is never planned, but its kinematic checks still run, so that one
+    /// `drape check` shows every problem.
+    fn rule_kept_whole(&mut self, d: Diagnostic) {
+        let d = self.in_context(d);
+        self.db.report(d);
+    }
+
     /// Reports a missing `home` found while evaluating silently.
     fn handle<T>(&mut self, r: Ev<T>, file: FileId, span: Span, report: bool) -> Option<T> {
         match r {
@@ -165,7 +173,7 @@ impl<'a, 'l> Lowerer<'a, 'l> {
         let grew = before.is_none_or(|b| d > b + 1e-9);
         if d > max + 1e-9 && grew {
             let shape = self.shape.map(|s| s.to_string()).unwrap_or_default();
-            self.rule(
+            self.rule_kept_whole(
                 Diagnostic::new(
                     Code::OverStretch,
                     format!(
@@ -326,7 +334,7 @@ impl<'a, 'l> Lowerer<'a, 'l> {
                     if sim == Some(false) {
                         let (at_ref, what) =
                             self.origin_label(*a).unwrap_or((Self::source(file, s.span), String::new()));
-                        self.rule(
+                        self.rule_kept_whole(
                             Diagnostic::new(Code::ReleaseWhileOpen, format!("{a} releases, but it holds nothing"))
                                 .with_primary(file, arms.span, format!("{a} is already open"))
                                 .with_secondary(at_ref.file, at_ref.span, what)
@@ -347,7 +355,7 @@ impl<'a, 'l> Lowerer<'a, 'l> {
                     for a in &released {
                         let Some(p) = self.sim.as_ref().and_then(|s| *s.pos.get(*a)) else { continue };
                         if let Some(problem) = self.off_table(p) {
-                            self.rule(
+                            self.rule_kept_whole(
                                 Diagnostic::new(
                                     Code::GarmentDropped,
                                     format!("the garment is dropped: {a}, the last gripper holding it, opens {problem}"),

@@ -69,6 +69,16 @@ fn the_authors_strategies_import_check_and_round_trip() {
         if report.strategies.is_empty() {
             assert_eq!(shape, Shape::Tshirt, "only the t-shirt fails the front end");
             assert!(report.diagnostics.iter().any(|d| d.code == Code::GarmentDropped));
+            // One run shows every problem: the kinematic checks still run on it (without making a
+            // plan) and find the wrist in the table that lowering the release reveals below.
+            let all = drape_compiler::compile_report(report.clone(), &Options::default(), &Target::builtin(), 0.0);
+            assert!(all.plans.is_empty(), "a strategy with a front-end error is never planned");
+            assert!(all.report.diagnostics.iter().any(|d| d.code == Code::GarmentDropped));
+            assert!(
+                all.report.diagnostics.iter().any(|d| d.code == Code::Collision && d.message.contains("table")),
+                "{:?}",
+                all.report.diagnostics.iter().map(|d| (d.code.id(), &d.message)).collect::<Vec<_>>()
+            );
             // What the kinematic checks say about the rest of it: the same strategy with the
             // last row (the release, 8.6 and 9.3 cm above the top) lowered to 2 cm above it.
             let top = Target::builtin().workcell.table.top_z() + 0.02;

@@ -182,12 +182,20 @@ pub fn compile_report(mut report: Report, options: &Options, target: &Target, fr
     }
     let lowered: Vec<Lowered> =
         report.strategies.par_iter().map(|s| lower_strategy(s, &report, target, &options.backend)).collect();
+    // The kinematic problems of strategies with front-end errors too (one run shows them all);
+    // their plans are dropped: a strategy with an error is never planned.
+    let checked_only: Vec<Lowered> =
+        report.with_errors.par_iter().map(|s| lower_strategy(s, &report, target, &options.backend)).collect();
     let mut plans = Vec::new();
     let mut diagnostics = Vec::new();
     for l in lowered {
         stats.add(&l.stats);
         diagnostics.extend(l.diagnostics);
         plans.extend(l.plan);
+    }
+    for l in checked_only {
+        stats.add(&l.stats);
+        diagnostics.extend(l.diagnostics);
     }
     report.extend_diagnostics(diagnostics);
     stats.back_end = t1.elapsed().as_secs_f64();
