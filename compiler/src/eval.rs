@@ -1138,8 +1138,8 @@ pub(crate) fn check_file_decls(db: &mut Db, memo: &mut Memo, file: FileId) {
                         continue;
                     }
                     match f.name.node.as_str() {
-                        "max_stretch" => {
-                            let _ = eval_positive(db, memo, cx, &f.value, Kind::Length, "max_stretch", false);
+                        name @ ("max_stretch" | "release_height") => {
+                            let _ = eval_positive(db, memo, cx, &f.value, Kind::Length, name, false);
                         }
                         other => {
                             let mut d =
@@ -1147,7 +1147,7 @@ pub(crate) fn check_file_decls(db: &mut Db, memo: &mut Memo, file: FileId) {
                                     .with_primary(file, f.name.span, "unknown field");
                             d = match did_you_mean(other, GARMENT_FIELDS.iter().copied()) {
                                 Some(s) => d.with_help(format!("did you mean `{s}`?")),
-                                None => d.with_help("the fields are: max_stretch"),
+                                None => d.with_help(format!("the fields are: {}", GARMENT_FIELDS.join(", "))),
                             };
                             db.report(d);
                         }
@@ -1166,10 +1166,11 @@ pub(crate) fn check_file_decls(db: &mut Db, memo: &mut Memo, file: FileId) {
 }
 
 /// Fields of a `garment` block.
-pub(crate) const GARMENT_FIELDS: &[&str] = &["max_stretch"];
+pub(crate) const GARMENT_FIELDS: &[&str] = &["max_stretch", "release_height"];
 
-/// The `max_stretch` of a garment block (silently; checked where it is written) and its span.
-pub(crate) fn garment_max_stretch(db: &mut Db, memo: &mut Memo, d: DeclId) -> Option<(f64, Span)> {
+/// A length field of a garment block (`max_stretch`, `release_height`), silently (it is checked
+/// where it is written), and the field's span.
+pub(crate) fn garment_length(db: &mut Db, memo: &mut Memo, d: DeclId, name: &str) -> Option<(f64, Span)> {
     let file = db.decl(d).file;
     let fields = with_decl(db, d, |k| match k {
         DeclKind::Garment { fields, .. } => Some(fields.clone()),
@@ -1178,6 +1179,6 @@ pub(crate) fn garment_max_stretch(db: &mut Db, memo: &mut Memo, d: DeclId) -> Op
     .flatten()?;
     let table = table_of(db, file);
     let cx = Cx { file, grippers: None, arm: None, report: false, table: &table, in_start: false };
-    let f = fields.iter().find(|f| f.name.node == "max_stretch")?;
+    let f = fields.iter().find(|f| f.name.node == name)?;
     eval_scalar(db, memo, cx, &f.value, Kind::Length).ok().filter(|v| *v > 0.0).map(|v| (v, f.span))
 }

@@ -21,7 +21,8 @@ use crate::ir::{
 };
 use crate::units::Kind;
 
-/// The last gripper may open at most this far above the table top (and over it).
+/// The last gripper may open at most this far above the table top (and over it), unless the
+/// shape's `garment` block gives its own `release_height`.
 pub const RELEASE_HEIGHT: f64 = 0.05;
 
 /// Where an arm's holding state began, for secondary labels.
@@ -47,6 +48,8 @@ struct Lowerer<'a, 'l> {
     sim: Option<Sim>,
     /// max_stretch, the garment block's file and the field's span.
     max_stretch: Option<(f64, FileId, Span)>,
+    /// The garment block's release_height, its file and the field's span.
+    release_height: Option<(f64, FileId, Span)>,
     shape: Option<drape_core::Shape>,
     steps: Vec<Step>,
     calls: Vec<SourceRef>,
@@ -79,6 +82,7 @@ impl<'a, 'l> Lowerer<'a, 'l> {
             table,
             sim: None,
             max_stretch: None,
+            release_height: None,
             shape: None,
             steps: Vec::new(),
             calls: Vec::new(),
@@ -355,19 +359,32 @@ impl<'a, 'l> Lowerer<'a, 'l> {
                     for a in &released {
                         let Some(p) = self.sim.as_ref().and_then(|s| *s.pos.get(*a)) else { continue };
                         if let Some(problem) = self.off_table(p) {
-                            self.rule_kept_whole(
-                                Diagnostic::new(
-                                    Code::GarmentDropped,
-                                    format!("the garment is dropped: {a}, the last gripper holding it, opens {problem}"),
-                                )
-                                .with_primary(file, s.span, format!("the garment falls from {}", fmt_point(p)))
-                                .with_help(format!(
-                                    "lay the garment on the table first: `slide onto table.near_edge + (5 cm, 0, 2 cm)`, or move \
-                                     the gripper over the table to at most {} cm above its top (z <= {} m)",
-                                    (RELEASE_HEIGHT * 100.0).round(),
-                                    round3(self.table.top_z() + RELEASE_HEIGHT)
+                            let h = self.release_height();
+                            let mut d = Diagnostic::new(
+                                Code::GarmentDropped,
+                                format!("the garment is dropped: {a}, the last gripper holding it, opens {problem}"),
+                            )
+                            .with_primary(file, s.span, format!("the garment falls from {}", fmt_point(p)))
+                            .with_help(format!(
+                                "lay the garment on the table first: `slide onto table.near_edge + (5 cm, 0, 2 cm)`, or move \
+                                 the gripper over the table to at most {} cm above its top (z <= {} m)",
+                                round3(h * 100.0),
+                                round3(self.table.top_z() + h)
+                            ));
+                            // Too high, not beside the table: say where the height comes from.
+                            let over = self.table.contains_xy(p[0], p[1]);
+                            d = match (self.release_height, self.shape) {
+                                _ if !over => d,
+                                (Some((_, gfile, gspan)), _) => {
+                                    d.with_secondary(gfile, gspan, "the release height is set here")
+                                }
+                                (None, Some(shape)) => d.with_note(format!(
+                                    "if the {shape} already lies on the table from higher up (it hangs lower than the \
+                                     gripper is high), say how high: `garment {shape} {{ release_height 10 cm }}`"
                                 )),
-                            );
+                                (None, None) => d,
+                            };
+                            self.rule_kept_whole(d);
                         }
                     }
                 }
@@ -695,7 +712,12 @@ impl<'a, 'l> Lowerer<'a, 'l> {
             return Some(format!("at {}, which is not over the table", fmt_point(p)));
         }
         let height = p[2] - t.top_z();
-        (height > RELEASE_HEIGHT + 1e-9).then(|| format!("{} m above the table top", round3(height)))
+        (height > self.release_height() + 1e-9).then(|| format!("{} m above the table top", round3(height)))
+    }
+
+    /// How high above the table top the last gripper may open.
+    fn release_height(&self) -> f64 {
+        self.release_height.map_or(RELEASE_HEIGHT, |r| r.0)
     }
 
     fn move_stmt(
@@ -960,14 +982,17 @@ pub(crate) fn lower_strategy(
     let DeclKind::Strategy { id: id_node, body } = &decl.kind.node else { return None };
     let table = db.file(file).workcell.table.clone();
     let garment_decl = id.and_then(|id| db.file(file).garments.get(&id.shape).copied());
-    let max_stretch =
-        garment_decl.and_then(|g| eval::garment_max_stretch(db, memo, g).map(|(v, s)| (v, db.decl(g).file, s)));
+    let max_stretch = garment_decl
+        .and_then(|g| eval::garment_length(db, memo, g, "max_stretch").map(|(v, s)| (v, db.decl(g).file, s)));
+    let release_height = garment_decl
+        .and_then(|g| eval::garment_length(db, memo, g, "release_height").map(|(v, s)| (v, db.decl(g).file, s)));
     let garment = garment_decl.map(|g| GarmentLimits {
         max_stretch: max_stretch.map(|m| m.0),
         source: SourceRef { file: db.decl(g).file, span: db.decl(g).name_span },
     });
     let mut l = Lowerer::new(db, memo, table);
     l.max_stretch = max_stretch;
+    l.release_height = release_height;
     l.shape = id.map(|i| i.shape);
     let Some(first) = body.stmts.first().filter(|s| matches!(s.node, Stmt::Start { .. })) else {
         l.db.report(

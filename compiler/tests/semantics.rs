@@ -415,3 +415,23 @@ fn the_example_library_passes() {
         }
     }
 }
+
+#[test]
+fn a_garment_that_lies_on_the_table_from_higher_up_may_be_let_go_there() {
+    // The thesis authors let go 8.6-9.3 cm above the table, the garment lying on it.
+    let body = "    start right holds at lift\n    move right to (60 cm, -10 cm, -14.5 cm)\n    release right\n";
+    let text = format!("{PRELUDE}\nstrategy towel/3 {{\n{body}}}\n");
+    let dropped = run(&[("towel/3.drape", &text)]);
+    assert_eq!(codes(&dropped), vec![Code::GarmentDropped], "9 cm up, the default 5 cm rule");
+    assert!(dropped.strategies.is_empty());
+    assert_eq!(dropped.with_errors.len(), 1, "lowered whole, for the kinematic checks");
+    let declared =
+        format!("{PRELUDE}\ngarment towel {{\n    release_height 10 cm\n}}\n\nstrategy towel/3 {{\n{body}}}\n");
+    let r = run(&[("towel/3.drape", &declared)]);
+    assert!(r.diagnostics.is_empty(), "{:?}", r.diagnostics);
+    assert_eq!(r.strategies.len(), 1);
+    let misspelt = declared.replace("release_height", "release_hight");
+    let r = run(&[("towel/3.drape", &misspelt)]);
+    let unknown = r.diagnostics.iter().find(|d| d.code == Code::UnknownName).expect("an unknown field");
+    assert_eq!(unknown.help.as_deref(), Some("did you mean `release_height`?"));
+}

@@ -403,10 +403,12 @@ codes! {
     GarmentDropped = ("E0306", "garment-dropped", Error) {
         summary: "the garment is dropped in mid-air",
         what: "This release opens the last gripper holding the garment while it is not just above the \
-               table top (over the table and at most 5 cm above it).",
+               table top (over the table and at most 5 cm above it, or the shape's `release_height`).",
         why: "The garment would fall in a heap, undoing the flattening.",
         example: "start right holds at (55 cm, 1 cm, 40 cm)\nrelease right",
-        fix: "`slide` the garment onto the table (or move the grippers down to it) before the last release.",
+        fix: "`slide` the garment onto the table (or move the grippers down to it) before the last release; \
+              when the garment already lies on the table from higher up, say so: \
+              `garment towel { release_height 10 cm }`.",
     },
     /// A strategy that ends with the garment still held.
     EndsHolding = ("E0307", "ends-holding", Error) {
