@@ -9,9 +9,7 @@ use std::time::{Duration, Instant};
 
 use drape_compiler::plan::{Action, Envelope, Plan};
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).to_path_buf()
-}
+use super::support::repo;
 
 /// Runs drape with a time limit: (exit status, stdout, stderr).
 fn drape(args: &[String], limit: Duration) -> (i32, String, String) {

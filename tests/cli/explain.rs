@@ -1,12 +1,8 @@
 //! `drape explain`: every code explains itself.
 
-use std::process::{Command, Output};
-
 use drape_grammar::diagnostics::Code;
 
-fn drape(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_drape")).args(args).output().expect("drape runs")
-}
+use super::support::drape;
 
 #[test]
 fn every_code_has_what_why_example_fix() {

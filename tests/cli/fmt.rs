@@ -2,16 +2,9 @@
 
 use std::io::Write;
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 
-fn drape(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_drape"))
-        .args(args)
-        .current_dir(dir)
-        .env("NO_COLOR", "1")
-        .output()
-        .expect("drape runs")
-}
+use super::support::drape_in as drape;
 
 const UGLY: &str = "pose  lift=(55cm,1 cm,40 cm)pointing down // lift\nconst reach=8cm\n";
 const PRETTY: &str = "pose lift = (55 cm, 1 cm, 40 cm) pointing down // lift\nconst reach = 8 cm\n";

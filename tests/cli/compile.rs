@@ -1,29 +1,7 @@
 //! `drape compile`, `drape export csv`, `drape render`, `drape import thesis-csv` and the
 //! kinematic part of `drape check`, end to end.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn drape(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_drape"))
-        .args(args)
-        .current_dir(dir)
-        .env("NO_COLOR", "1")
-        .output()
-        .expect("drape runs")
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).to_path_buf()
-}
-
-fn code(o: &Output) -> i32 {
-    o.status.code().expect("exited, not killed by a signal")
-}
-
-fn text(o: &Output) -> String {
-    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
-}
+use super::support::{code, drape_in as drape, repo, text};
 
 #[test]
 fn compile_export_render_the_library() {
@@ -82,12 +60,8 @@ strategy towel/3 {
 
 #[test]
 fn import_the_authors_towel() {
-    let shared = std::env::var_os("DRAPE_SHARED").map(PathBuf::from).unwrap_or_else(|| repo().join("../shared"));
+    let Some(shared) = super::support::shared() else { return };
     let towel = shared.join("thesis-data/strategies/towel");
-    if !towel.is_dir() {
-        println!("skipped: ../shared not found");
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("towel-1.drape");
     let args = ["import", "thesis-csv", towel.to_str().unwrap(), "--shape", "towel", "--configuration", "1", "-o"];

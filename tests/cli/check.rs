@@ -1,24 +1,6 @@
 //! `drape check`: formats, exit statuses, and bad input that must never panic.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn drape(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_drape"))
-        .args(args)
-        .current_dir(dir)
-        .env("NO_COLOR", "1")
-        .output()
-        .expect("drape runs")
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).to_path_buf()
-}
-
-fn code(o: &Output) -> i32 {
-    o.status.code().expect("exited, not killed by a signal")
-}
+use super::support::{code, drape_in as drape, repo};
 
 const GOOD: &str = "pose lift = (55 cm, 1 cm, 40 cm) pointing down
 home left = (75 cm, 60 cm, 5 cm) pointing down

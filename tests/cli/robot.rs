@@ -1,19 +1,8 @@
 //! `drape robot fk|ik|collide|import-urdf` end to end.
 
-use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn drape(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_drape")).args(args).output().expect("drape runs")
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use super::support::{drape, stderr, stdout};
 
 fn json(o: &Output) -> serde_json::Value {
     serde_json::from_str(&stdout(o)).unwrap_or_else(|e| panic!("not JSON ({e}): {}", stdout(o)))
@@ -205,14 +194,7 @@ fn import_urdf_errors_name_the_problem() {
 
 #[test]
 fn import_urdf_regenerates_the_committed_description() {
-    let shared = match std::env::var_os("DRAPE_SHARED") {
-        Some(d) => PathBuf::from(d),
-        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared"),
-    };
-    if !shared.is_dir() {
-        println!("skipped: ../shared not found");
-        return;
-    }
+    let Some(shared) = super::support::shared() else { return };
     let urdf = shared.join("baxter/baxter_description/urdf/baxter_base/baxter_base.urdf.xacro");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("baxter.ron");
@@ -233,7 +215,6 @@ fn import_urdf_regenerates_the_committed_description() {
     ];
     let r = drape(&args);
     assert_eq!(r.status.code(), Some(0), "{}", stderr(&r));
-    let committed =
-        std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("robot/baxter.ron")).unwrap();
+    let committed = std::fs::read_to_string(super::support::repo().join("robot/baxter.ron")).unwrap();
     assert_eq!(std::fs::read_to_string(&out).unwrap(), committed);
 }

@@ -9,6 +9,8 @@ use drape_core::{Configuration, Shape};
 use drape_perception::dataset::{Manifest, Record};
 use drape_perception::preprocess::DepthFrame;
 
+use super::support::shared;
+
 fn drape(args: &[&str]) -> Output {
     // No LD_LIBRARY_PATH: the binary must find libtorch through its rpath.
     Command::new(env!("CARGO_BIN_EXE_drape")).args(args).env_remove("LD_LIBRARY_PATH").output().unwrap()
@@ -16,14 +18,6 @@ fn drape(args: &[&str]) -> Output {
 
 fn text(o: &Output) -> (String, String) {
     (String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned())
-}
-
-fn shared() -> Option<PathBuf> {
-    let p = match std::env::var_os("DRAPE_SHARED") {
-        Some(p) => PathBuf::from(p),
-        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared"),
-    };
-    p.join("thesis-data").is_dir().then_some(p)
 }
 
 /// Uniform pseudo-random numbers in [0, 1) (splitmix64).
@@ -101,10 +95,7 @@ fn gsm_eval_errors_are_clear() {
 
 #[test]
 fn gsm_eval_on_the_authors_embeddings() {
-    let Some(shared) = shared() else {
-        println!("skipped: ../shared not found");
-        return;
-    };
+    let Some(shared) = shared() else { return };
     let f = shared.join("thesis-data/garnet_embeddings/embeddings_no_03.csv");
     let o = drape(&["--format", "json", "perception", "gsm-eval", f.to_str().unwrap()]);
     let (out, err) = text(&o);
