@@ -7,6 +7,7 @@
 use drape_compiler::plan::{GripperCommand, PerArm, Trajectory};
 use drape_core::Arm;
 use drape_robot::CameraRole;
+use drape_robot::Joints;
 use serde::{Deserialize, Serialize};
 
 /// What the robot reports.
@@ -15,7 +16,7 @@ pub struct RobotState {
     /// Backend clock, seconds (ROS time on the real robot, simulated time in the simulator).
     pub time: f64,
     /// Measured joint positions, radians, in the description's joint order.
-    pub joints: PerArm<[f64; 7]>,
+    pub joints: PerArm<Joints>,
     /// Gripper states.
     pub grippers: PerArm<GripperState>,
 }

@@ -6,6 +6,7 @@
 //! the executor with [`crate::FineTuneMode::Designed`]) and it cannot tell whether a grasp
 //! caught anything ([`RobotBackend::verifies_grasps`] is `false`), which the executor traces.
 
+use drape_robot::Joints;
 use std::path::{Path, PathBuf};
 
 use drape_compiler::plan::{Action, GripperCommand, PerArm, Plan, Step, StepKind, Trajectory};
@@ -18,7 +19,7 @@ use crate::backend::{BackendError, DepthFrame, GripperState, RobotBackend, Robot
 #[derive(Debug, Clone)]
 pub struct CsvBackend {
     recorded: Plan,
-    joints: PerArm<[f64; 7]>,
+    joints: PerArm<Joints>,
     grippers: PerArm<GripperState>,
     time: f64,
 }

@@ -13,6 +13,7 @@
 //! which is the current position, is replaced by the shifted joints), as the compiler verified
 //! (the motion from each shifted final waypoint to the next trajectory's second waypoint).
 
+use drape_robot::Joints;
 use std::collections::HashMap;
 
 use drape_compiler::plan::{Action, GripperCommand, Motion, PerArm, Plan, Trajectory, Waypoint};
@@ -155,7 +156,7 @@ impl From<crate::trace::TraceError> for Stop {
     }
 }
 
-fn max_error(a: &[f64; 7], b: &[f64; 7]) -> f64 {
+fn max_error(a: &Joints, b: &Joints) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
 }
 
@@ -174,9 +175,9 @@ pub struct Executor<'a> {
     /// the other held it (the cloth between them hung free then): what span-relative stretches
     /// measure against.
     held_span: Option<f64>,
-    last_target: PerArm<[f64; 7]>,
+    last_target: PerArm<Joints>,
     /// Where an arm really is after a fine-tuned trajectory (replaces the next first waypoint).
-    entry: PerArm<Option<[f64; 7]>>,
+    entry: PerArm<Option<Joints>>,
     report: Execution,
     first_time: Option<f64>,
     last_time: f64,
@@ -369,7 +370,7 @@ impl<'a> Executor<'a> {
         }
     }
 
-    fn fk(&self, arm: Arm, q: &[f64; 7]) -> drape_core::Pose {
+    fn fk(&self, arm: Arm, q: &Joints) -> drape_core::Pose {
         drape_core::Pose::from_isometry(&self.robot.arm(arm).fk(q))
     }
 
@@ -410,7 +411,7 @@ impl<'a> Executor<'a> {
                 )));
             }
         }
-        let targets: Vec<[f64; 7]> = arms.iter().filter_map(|a| last.arm(*a).map(|p| p.joints)).collect();
+        let targets: Vec<Joints> = arms.iter().filter_map(|a| last.arm(*a).map(|p| p.joints)).collect();
         let origin = match approved.origin {
             Origin::Plan => "plan",
             Origin::FineTune => "fine_tune",

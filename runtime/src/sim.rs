@@ -7,6 +7,7 @@
 //! simulated for real: a gripper that closes where there is no cloth catches nothing and reports
 //! it, and depth frames are rendered with the Xtion noise model.
 
+use drape_robot::Joints;
 use std::sync::Arc;
 
 use drape_compiler::plan::{GripperCommand, PerArm, StartState, Trajectory};
@@ -189,7 +190,7 @@ pub struct SimBackend {
     world: World,
     robot: Robot,
     workcell: Workcell,
-    joints: PerArm<[f64; 7]>,
+    joints: PerArm<Joints>,
     grippers: PerArm<GripperState>,
     noise: Noise,
     rng: rand_chacha::ChaCha8Rng,
@@ -211,7 +212,7 @@ fn sim_err(e: SimError) -> BackendError {
 }
 
 /// Linear interpolation of an arm's joints along a trajectory at time `t` (held at the ends).
-pub fn sample(trajectory: &Trajectory, arm: Arm, t: f64) -> Option<[f64; 7]> {
+pub fn sample(trajectory: &Trajectory, arm: Arm, t: f64) -> Option<Joints> {
     let pts = &trajectory.points;
     let j = pts.partition_point(|p| p.time <= t);
     if j == 0 {
@@ -374,7 +375,7 @@ impl SimBackend {
         self.noise = noise;
     }
 
-    fn place(&mut self, joints: &PerArm<[f64; 7]>) -> Result<(), BackendError> {
+    fn place(&mut self, joints: &PerArm<Joints>) -> Result<(), BackendError> {
         for arm in Arm::BOTH {
             let pose = self.robot.arm(arm).fk(joints.get(arm));
             self.world.set_gripper_pose(arm, pose).map_err(sim_err)?;

@@ -5,6 +5,7 @@
 //! ([`read_trace`]) accepts a truncated last line and says so; anything broken before the last
 //! line is corruption and is reported with its line number.
 
+use drape_robot::Joints;
 use std::fs::{File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -63,7 +64,7 @@ pub enum Record {
         /// `plan` or `fine_tune` (shifted inside a verified envelope).
         origin: String,
         /// Final joint targets of the moving arms (left first).
-        targets: Vec<[f64; 7]>,
+        targets: Vec<Joints>,
     },
     /// A gripper command sent.
     SentGripper {

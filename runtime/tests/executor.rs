@@ -5,6 +5,7 @@ mod support;
 
 use drape_compiler::plan::{GripperCommand, PerArm, Plan, Trajectory};
 use drape_core::{Arm, Configuration, Shape, StrategyId};
+use drape_robot::Joints;
 use drape_robot::nalgebra::Point3;
 use drape_robot::{CameraRole, Robot, Workcell};
 use drape_runtime::perception::{ConfigurationEvidence, ShapeEvidence, Source};
@@ -19,7 +20,7 @@ use support::Envelope;
 /// to fail.
 struct Mock {
     workcell: Workcell,
-    joints: PerArm<[f64; 7]>,
+    joints: PerArm<Joints>,
     grippers: PerArm<GripperState>,
     time: f64,
     garment: Vec<[f64; 3]>,

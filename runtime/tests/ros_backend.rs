@@ -6,6 +6,7 @@
 
 mod ros_support;
 
+use drape_robot::{DOF, Joints};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -72,7 +73,7 @@ fn a_plan_runs_end_to_end_on_baxters_topics() {
                 for arm in trajectories[moved].arms() {
                     let end = last.arm(arm).unwrap().joints;
                     let got = state.joints.get(arm);
-                    assert!((0..7).all(|i| (got[i] - end[i]).abs() <= tol.joint), "{arm}: {got:?} vs {end:?}");
+                    assert!((0..DOF).all(|i| (got[i] - end[i]).abs() <= tol.joint), "{arm}: {got:?} vs {end:?}");
                 }
                 moved += 1;
             }
@@ -152,7 +153,7 @@ fn a_plan_runs_end_to_end_on_baxters_topics() {
             let last = t.points.last().unwrap().arm(arm).unwrap().joints.to_vec();
             assert_eq!(burst.last().unwrap().1, last, "{arm} ends on the last waypoint");
             let first = t.points[0].arm(arm).unwrap().joints;
-            let d = (0..7).map(|i| (burst[0].1[i] - first[i]).abs()).fold(0.0, f64::max);
+            let d = (0..DOF).map(|i| (burst[0].1[i] - first[i]).abs()).fold(0.0, f64::max);
             assert!(d < 0.05, "{arm} starts at the first waypoint ({d} rad off)");
             let max_gap = burst.windows(2).map(|w| w[1].0 - w[0].0).fold(0.0, f64::max);
             assert!(max_gap < 0.2, "{arm}: a {max_gap:.3} s gap in the command stream");
@@ -195,7 +196,7 @@ fn a_plan_runs_end_to_end_on_baxters_topics() {
     assert_eq!(String::from_utf8_lossy(&kind.stdout).trim(), "baxter_core_msgs/JointCommand");
 }
 
-fn long_motion(from: [f64; 7], seconds: f64) -> Trajectory {
+fn long_motion(from: Joints, seconds: f64) -> Trajectory {
     let mut to = from;
     to[0] += 0.4;
     let p = |time, j| drape_compiler::plan::Waypoint {

@@ -6,6 +6,7 @@
 
 mod ros_support;
 
+use drape_robot::{DOF, Joints};
 use std::path::Path;
 use std::time::Instant;
 
@@ -27,7 +28,7 @@ fn compiled_towel3() -> (Target, Plan) {
     (target, plan)
 }
 
-fn joints_arg(q: &[f64; 7]) -> String {
+fn joints_arg(q: &Joints) -> String {
     q.map(|x| x.to_string()).join(",")
 }
 
@@ -100,7 +101,7 @@ fn a_compiled_plan_runs_end_to_end_through_the_ros_backend() {
         let commands = joint_commands(&received, arm);
         let last_sent = &commands.last().expect("commands were sent").1;
         assert!(
-            (0..7).all(|i| (last_sent[i] - last_planned[i]).abs() < 1e-6),
+            (0..DOF).all(|i| (last_sent[i] - last_planned[i]).abs() < 1e-6),
             "{arm}: {last_sent:?} vs {last_planned:?}"
         );
     }

@@ -5,6 +5,7 @@ mod support;
 
 use drape_core::{Arm, Configuration, Shape};
 use drape_robot::CameraRole;
+use drape_robot::Joints;
 use drape_runtime::finetune::{FineTuneOptions, garment_points, point_cloud};
 use drape_runtime::sim::{SimBackend, SimScene, prepare};
 use drape_runtime::{Executor, ExecutorOptions, Outcome, RobotBackend, TraceWriter};
@@ -21,9 +22,7 @@ fn towel(seed: u64) -> SimScene {
     }
 }
 
-fn backend(
-    seed: u64,
-) -> (SimBackend, drape_robot::Robot, drape_robot::Workcell, drape_compiler::plan::PerArm<[f64; 7]>) {
+fn backend(seed: u64) -> (SimBackend, drape_robot::Robot, drape_robot::Workcell, drape_compiler::plan::PerArm<Joints>) {
     let (robot, cell) = support::robot_cell();
     let prepared = prepare(&towel(seed), &cell, &SceneOptions::default()).unwrap();
     assert!(prepared.caught > 0);

@@ -3,6 +3,7 @@
 //! recomputed) is refused when the library loads it, so the backend receives nothing at all; a
 //! plan verified for another workcell stops before the first command.
 
+use drape_robot::{DOF, Joints};
 use std::path::Path;
 use std::sync::OnceLock;
 
@@ -34,7 +35,7 @@ fn towel3() -> Plan {
 
 /// Does what it is told and counts it.
 struct Counting {
-    joints: drape_compiler::plan::PerArm<[f64; 7]>,
+    joints: drape_compiler::plan::PerArm<Joints>,
     commands: usize,
     time: f64,
 }
@@ -145,7 +146,7 @@ fn a_plan_verified_for_another_workcell_stops_before_the_first_command() {
 /// What the backend was told: each trajectory's final joints per arm, and each gripper command.
 #[derive(Debug, Clone, PartialEq)]
 enum Sent {
-    Move(Vec<(Arm, [f64; 7])>),
+    Move(Vec<(Arm, Joints)>),
     Gripper,
 }
 
@@ -184,7 +185,7 @@ impl RobotBackend for Recording {
 
 /// Loads `plan` through the file format and the library, and runs it if the library takes it:
 /// `None` when it is refused (nothing can be sent), else what was sent.
-fn sent_by(plan: &Plan, start: drape_compiler::plan::PerArm<[f64; 7]>) -> Option<Vec<Sent>> {
+fn sent_by(plan: &Plan, start: drape_compiler::plan::PerArm<Joints>) -> Option<Vec<Sent>> {
     let read = Plan::from_ron(&plan.to_ron(), Path::new("edited.plan.ron")).ok()?;
     let (lib, _) = Library::from_plans([("edited.plan.ron".into(), read)], target());
     let verified = lib.get("towel/3".parse().unwrap())?;
@@ -214,7 +215,7 @@ fn equivalent(a: &[Sent], b: &[Sent]) -> bool {
                 p.len() == q.len()
                     && p.iter()
                         .zip(q)
-                        .all(|((a1, j1), (a2, j2))| a1 == a2 && (0..7).all(|i| (j1[i] - j2[i]).abs() <= 1e-3))
+                        .all(|((a1, j1), (a2, j2))| a1 == a2 && (0..DOF).all(|i| (j1[i] - j2[i]).abs() <= 1e-3))
             }
             (Sent::Gripper, Sent::Gripper) => true,
             _ => false,

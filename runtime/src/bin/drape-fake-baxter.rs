@@ -4,6 +4,7 @@
 //! ROS_MASTER_URI=http://localhost:11311/ drape-fake-baxter --report --velocity-limited
 //! ```
 
+use drape_robot::Joints;
 use std::io::{BufRead, Write};
 use std::process::ExitCode;
 
@@ -40,10 +41,10 @@ struct Args {
     object_position: f64,
     /// Left arm start joints, seven comma-separated radians (s0 s1 e0 e1 w0 w1 w2).
     #[arg(long, value_parser = parse_joints)]
-    left: Option<[f64; 7]>,
+    left: Option<Joints>,
     /// Right arm start joints, seven comma-separated radians.
     #[arg(long, value_parser = parse_joints)]
-    right: Option<[f64; 7]>,
+    right: Option<Joints>,
     /// A depth topic as TOPIC=ENCODING (16UC1 or 32FC1), repeatable; replaces the defaults.
     #[arg(long = "depth", value_name = "TOPIC=ENCODING")]
     depth: Vec<String>,
@@ -58,10 +59,10 @@ struct Args {
     stdin: bool,
 }
 
-fn parse_joints(s: &str) -> Result<[f64; 7], String> {
+fn parse_joints(s: &str) -> Result<Joints, String> {
     let v: Vec<f64> =
         s.split(',').map(|x| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}"))).collect::<Result<_, _>>()?;
-    let joints: [f64; 7] = v.as_slice().try_into().map_err(|_| format!("{} values given, 7 needed", v.len()))?;
+    let joints: Joints = v.as_slice().try_into().map_err(|_| format!("{} values given, 7 needed", v.len()))?;
     if joints.iter().all(|j| j.is_finite()) { Ok(joints) } else { Err("joints must be finite".into()) }
 }
 

@@ -1,5 +1,6 @@
 //! [`RosBackend`]: the [`RobotBackend`] of the real Baxter.
 
+use drape_robot::Joints;
 use std::net::{TcpStream, ToSocketAddrs};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
@@ -56,7 +57,7 @@ struct Stamped<T> {
 /// What the subscriptions and the master watchdog write, and the backend reads.
 #[derive(Debug)]
 struct Shared {
-    joints: PerArm<Option<Stamped<[f64; 7]>>>,
+    joints: PerArm<Option<Stamped<Joints>>>,
     grippers: PerArm<Option<Stamped<GripperReport>>>,
     depth: Vec<(CameraRole, Stamped<Result<DepthFrame, String>>)>,
     /// The last malformed state message, reported once as a disconnection.
@@ -362,7 +363,7 @@ impl RosBackend {
         (!alive).then(|| format!("the node publishing {topic} is gone (nothing listens at {})", uris.join(", ")))
     }
 
-    fn send_joints(&self, arm: Arm, joints: &[f64; 7]) -> Result<(), BackendError> {
+    fn send_joints(&self, arm: Arm, joints: &Joints) -> Result<(), BackendError> {
         self.joint_pubs.get(arm).send(convert::joint_command(arm, joints)).map_err(|e| {
             BackendError::Disconnected(format!(
                 "cannot publish on {}: {e}",

@@ -3,19 +3,20 @@
 use drape_compiler::plan::Trajectory;
 use drape_core::Arm;
 use drape_robot::CameraRole;
+use drape_robot::{DOF, Joints};
 
 use super::msg::baxter_core_msgs::{EndEffectorState, JointCommand};
 use super::msg::sensor_msgs::{Image, JointState};
 use crate::backend::{DepthFrame, GripperState};
 
 /// Baxter's joint name suffixes in drape's joint order (the description's: s0 s1 e0 e1 w0 w1 w2).
-pub const JOINT_SUFFIXES: [&str; 7] = ["s0", "s1", "e0", "e1", "w0", "w1", "w2"];
+pub const JOINT_SUFFIXES: [&str; DOF] = ["s0", "s1", "e0", "e1", "w0", "w1", "w2"];
 
 /// Baxter's hardware id of its electric parallel gripper, as reported in `EndEffectorState::id`.
 pub const ELECTRIC_GRIPPER_ID: u32 = 65538;
 
 /// Baxter's joint names of `arm` in drape's joint order, e.g. `left_s0 .. left_w2`.
-pub fn joint_names(arm: Arm) -> [String; 7] {
+pub fn joint_names(arm: Arm) -> [String; DOF] {
     JOINT_SUFFIXES.map(|s| format!("{}_{s}", arm.name()))
 }
 
@@ -27,7 +28,7 @@ pub fn seconds(t: rosrust::Time) -> f64 {
 /// The 7 joint positions of `arm` in drape's order from a joint state that names them (in any
 /// order, among other joints, as Baxter publishes both arms, the head and the grippers in one
 /// message). `Ok(None)`: the message does not name this arm's joints.
-pub fn arm_positions(state: &JointState, arm: Arm) -> Result<Option<[f64; 7]>, String> {
+pub fn arm_positions(state: &JointState, arm: Arm) -> Result<Option<Joints>, String> {
     if state.name.len() != state.position.len() {
         return Err(format!(
             "a joint state names {} joints but has {} positions",
@@ -35,7 +36,7 @@ pub fn arm_positions(state: &JointState, arm: Arm) -> Result<Option<[f64; 7]>, S
             state.position.len()
         ));
     }
-    let mut out = [0.0; 7];
+    let mut out = [0.0; DOF];
     for (i, name) in joint_names(arm).iter().enumerate() {
         let Some(k) = state.name.iter().position(|n| n == name) else {
             return Ok(None);
@@ -50,7 +51,7 @@ pub fn arm_positions(state: &JointState, arm: Arm) -> Result<Option<[f64; 7]>, S
 }
 
 /// A position-mode command for `arm`.
-pub fn joint_command(arm: Arm, joints: &[f64; 7]) -> JointCommand {
+pub fn joint_command(arm: Arm, joints: &Joints) -> JointCommand {
     JointCommand { mode: JointCommand::POSITION_MODE, command: joints.to_vec(), names: joint_names(arm).to_vec() }
 }
 
@@ -161,7 +162,7 @@ pub fn depth_frame(image: &Image, camera: CameraRole) -> Result<DepthFrame, Stri
 /// Where the trajectory puts `arm` at `t` seconds: linear in joint space between waypoints
 /// (the plan's contract for both joint and finely sampled Cartesian motions), the first
 /// point before the start, the last after the end. `None` if the arm does not move.
-pub fn sample(trajectory: &Trajectory, arm: Arm, t: f64) -> Option<[f64; 7]> {
+pub fn sample(trajectory: &Trajectory, arm: Arm, t: f64) -> Option<Joints> {
     let points = &trajectory.points;
     let first = points.first()?.arm(arm)?;
     if t <= points[0].time {
@@ -183,8 +184,8 @@ pub fn sample(trajectory: &Trajectory, arm: Arm, t: f64) -> Option<[f64; 7]> {
 }
 
 /// The largest absolute difference and its joint index.
-pub fn max_error(a: &[f64; 7], b: &[f64; 7]) -> (usize, f64) {
-    (0..7).map(|i| (i, (a[i] - b[i]).abs())).fold((0, 0.0), |m, x| if x.1 > m.1 { x } else { m })
+pub fn max_error(a: &Joints, b: &Joints) -> (usize, f64) {
+    (0..DOF).map(|i| (i, (a[i] - b[i]).abs())).fold((0, 0.0), |m, x| if x.1 > m.1 { x } else { m })
 }
 
 #[cfg(test)]
@@ -306,7 +307,7 @@ mod tests {
     }
 
     fn point(time: f64, j: f64) -> Waypoint {
-        Waypoint { time, left: Some(ArmPoint { joints: [j; 7], pose: Pose::IDENTITY }), right: None }
+        Waypoint { time, left: Some(ArmPoint { joints: [j; DOF], pose: Pose::IDENTITY }), right: None }
     }
 
     #[test]
@@ -316,11 +317,11 @@ mod tests {
             fine_tune_slot: None,
             points: vec![point(0.0, 0.0), point(1.0, 1.0), point(1.0, 1.5), point(3.0, 0.5)],
         };
-        assert_eq!(sample(&t, Arm::Left, -1.0), Some([0.0; 7]));
-        assert_eq!(sample(&t, Arm::Left, 0.25), Some([0.25; 7]));
-        assert_eq!(sample(&t, Arm::Left, 2.0), Some([1.0; 7]));
-        assert_eq!(sample(&t, Arm::Left, 9.0), Some([0.5; 7]));
+        assert_eq!(sample(&t, Arm::Left, -1.0), Some([0.0; DOF]));
+        assert_eq!(sample(&t, Arm::Left, 0.25), Some([0.25; DOF]));
+        assert_eq!(sample(&t, Arm::Left, 2.0), Some([1.0; DOF]));
+        assert_eq!(sample(&t, Arm::Left, 9.0), Some([0.5; DOF]));
         assert_eq!(sample(&t, Arm::Right, 0.5), None);
-        assert_eq!(max_error(&[0.0, 0.1, -0.3, 0.0, 0.0, 0.0, 0.0], &[0.0; 7]), (2, 0.3));
+        assert_eq!(max_error(&[0.0, 0.1, -0.3, 0.0, 0.0, 0.0, 0.0], &[0.0; DOF]), (2, 0.3));
     }
 }

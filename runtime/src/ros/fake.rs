@@ -13,6 +13,7 @@
 //! `object absent|present` (a gripper that closes on nothing), `exit` (leave the master).
 //! The `drape-fake-baxter` bin runs it; see its `--help`.
 
+use drape_robot::{DOF, Joints};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -29,7 +30,7 @@ use super::msg::sensor_msgs::{Image, JointState};
 use super::msg::std_msgs;
 
 /// Baxter's joint speed limits from its URDF (`baxter_description`), rad/s, drape's joint order.
-pub const BAXTER_VELOCITY_LIMITS: [f64; 7] = [1.5, 1.5, 1.5, 1.5, 4.0, 4.0, 4.0];
+pub const BAXTER_VELOCITY_LIMITS: Joints = [1.5, 1.5, 1.5, 1.5, 4.0, 4.0, 4.0];
 
 /// How the fake behaves.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -48,7 +49,7 @@ pub struct FakeConfig {
     /// default is 0.3).
     pub speed_ratio: f64,
     /// Joint positions at start, radians.
-    pub start: PerArm<[f64; 7]>,
+    pub start: PerArm<Joints>,
     /// Whether a closing gripper meets an object (a garment).
     pub object: bool,
     /// Where the fingers stop on the object, percent of travel.
@@ -90,7 +91,7 @@ impl Default for FakeConfig {
             rate: 100.0,
             velocity_limited: false,
             speed_ratio: 0.3,
-            start: PerArm { left: [0.0; 7], right: [0.0; 7] },
+            start: PerArm { left: [0.0; DOF], right: [0.0; DOF] },
             object: true,
             object_position: 10.0,
             gripper_speed: 200.0,
@@ -204,8 +205,8 @@ pub enum Received {
 #[derive(Debug, Clone)]
 struct ArmSim {
     speed_ratio: f64,
-    position: [f64; 7],
-    target: [f64; 7],
+    position: Joints,
+    target: Joints,
     last_command: Option<Instant>,
 }
 
@@ -418,7 +419,7 @@ pub fn run(
         sender: String::new(),
         sequence: 0,
     };
-    let arm = |j: [f64; 7]| ArmSim { speed_ratio: config.speed_ratio, position: j, target: j, last_command: None };
+    let arm = |j: Joints| ArmSim { speed_ratio: config.speed_ratio, position: j, target: j, last_command: None };
     let world = Arc::new(Mutex::new(World {
         arms: PerArm { left: arm(config.start.left), right: arm(config.start.right) },
         grippers: PerArm { left: gripper.clone(), right: gripper },
@@ -571,7 +572,7 @@ mod tests {
             sender: String::new(),
             sequence: 0,
         };
-        let a = ArmSim { speed_ratio: 1.0, position: [j; 7], target: [j; 7], last_command: None };
+        let a = ArmSim { speed_ratio: 1.0, position: [j; DOF], target: [j; DOF], last_command: None };
         World {
             arms: PerArm { left: a.clone(), right: a },
             grippers: PerArm { left: g.clone(), right: g },
@@ -594,18 +595,18 @@ mod tests {
     fn joints_follow_valid_commands_only() {
         let mut w = world_at(0.0);
         let config = FakeConfig { velocity_limited: true, ..FakeConfig::default() };
-        let mut cmd = super::super::convert::joint_command(Arm::Left, &[1.0; 7]);
+        let mut cmd = super::super::convert::joint_command(Arm::Left, &[1.0; DOF]);
         assert!(on_joint_command(&mut w, Arm::Left, &cmd));
         step(&mut w, 0.1, &config);
         let expected = [0.15, 0.15, 0.15, 0.15, 0.4, 0.4, 0.4];
         w.arms.left.speed_ratio = 0.5;
         step(&mut w, 0.1, &config);
         let expected = expected.map(|x| 1.5 * x);
-        assert!((0..7).all(|i| (w.arms.left.position[i] - expected[i]).abs() < 1e-12), "{:?}", w.arms.left.position);
-        assert_eq!(w.arms.right.position, [0.0; 7]);
+        assert!((0..DOF).all(|i| (w.arms.left.position[i] - expected[i]).abs() < 1e-12), "{:?}", w.arms.left.position);
+        assert_eq!(w.arms.right.position, [0.0; DOF]);
         cmd.mode = JointCommand::VELOCITY_MODE;
         assert!(!on_joint_command(&mut w, Arm::Left, &cmd));
-        let wrong_arm = super::super::convert::joint_command(Arm::Right, &[1.0; 7]);
+        let wrong_arm = super::super::convert::joint_command(Arm::Right, &[1.0; DOF]);
         assert!(!on_joint_command(&mut w, Arm::Left, &wrong_arm));
     }
 
@@ -613,10 +614,10 @@ mod tests {
     fn commands_stop_after_the_timeout() {
         let mut w = world_at(0.0);
         let config = FakeConfig { velocity_limited: true, command_timeout: 0.0, ..FakeConfig::default() };
-        assert!(on_joint_command(&mut w, Arm::Left, &super::super::convert::joint_command(Arm::Left, &[1.0; 7])));
+        assert!(on_joint_command(&mut w, Arm::Left, &super::super::convert::joint_command(Arm::Left, &[1.0; DOF])));
         std::thread::sleep(Duration::from_millis(2));
         step(&mut w, 0.1, &config);
-        assert_eq!(w.arms.left.position, [0.0; 7]);
+        assert_eq!(w.arms.left.position, [0.0; DOF]);
     }
 
     #[test]
@@ -650,7 +651,7 @@ mod tests {
         sorted.sort();
         assert_eq!(js.name, sorted);
         assert_eq!(js.name.len(), 17);
-        assert_eq!(super::super::convert::arm_positions(&js, Arm::Right).unwrap(), Some([0.5; 7]));
+        assert_eq!(super::super::convert::arm_positions(&js, Arm::Right).unwrap(), Some([0.5; DOF]));
     }
 
     #[test]

@@ -2,6 +2,7 @@
 //! and a hand-built plan.
 #![allow(dead_code)]
 
+use drape_robot::{DOF, Joints};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::os::unix::process::CommandExt;
@@ -283,22 +284,22 @@ pub fn connect(node: &str, prefix: &str) -> RosBackend {
 }
 
 /// Baxter-like start joints (s0 s1 e0 e1 w0 w1 w2).
-pub const LEFT_START: [f64; 7] = [0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0];
+pub const LEFT_START: Joints = [0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0];
 /// The right arm's.
-pub const RIGHT_START: [f64; 7] = [0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0];
+pub const RIGHT_START: Joints = [0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0];
 
 /// `--left .. --right ..` for the fake.
 pub fn start_args() -> Vec<String> {
-    let j = |v: [f64; 7]| v.map(|x| x.to_string()).join(",");
+    let j = |v: Joints| v.map(|x| x.to_string()).join(",");
     vec!["--left".into(), j(LEFT_START), "--right".into(), j(RIGHT_START)]
 }
 
-fn point(time: f64, left: Option<[f64; 7]>, right: Option<[f64; 7]>) -> Waypoint {
-    let p = |j: [f64; 7]| ArmPoint { joints: j, pose: Pose::IDENTITY };
+fn point(time: f64, left: Option<Joints>, right: Option<Joints>) -> Waypoint {
+    let p = |j: Joints| ArmPoint { joints: j, pose: Pose::IDENTITY };
     Waypoint { time, left: left.map(p), right: right.map(p) }
 }
 
-fn offset(base: [f64; 7], deltas: &[(usize, f64)]) -> [f64; 7] {
+fn offset(base: Joints, deltas: &[(usize, f64)]) -> Joints {
     let mut j = base;
     for &(i, d) in deltas {
         j[i] += d;
@@ -436,7 +437,7 @@ pub fn execute(backend: &mut RosBackend, plan: &Plan, tol: &Tolerances) -> Resul
 }
 
 /// The per-joint range the plan's waypoints of `arm` span (every command must lie inside).
-pub fn plan_hull(plan: &Plan, arm: Arm) -> [(f64, f64); 7] {
+pub fn plan_hull(plan: &Plan, arm: Arm) -> [(f64, f64); DOF] {
     let mut hull = plan.start.joints.get(arm).map(|j| (j, j));
     for (_, t) in plan.trajectories() {
         for p in &t.points {

@@ -10,6 +10,7 @@ use drape_compiler::plan::{
 };
 use drape_compiler::{BackendOptions, Target, VerifiedPlan};
 use drape_core::{Arm, Configuration, Pose, Shape, StrategyId};
+use drape_robot::Joints;
 use drape_robot::nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use drape_robot::{IkOptions, IkTarget, Robot, Workcell};
 use drape_runtime::Fingerprint;
@@ -39,18 +40,18 @@ pub fn down(p: [f64; 3]) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::from(Vector3::from(p)), drape_sim::physics::hold_orientation())
 }
 
-pub fn ik(robot: &Robot, arm: Arm, pose: &Isometry3<f64>, seed: &[f64; 7]) -> [f64; 7] {
+pub fn ik(robot: &Robot, arm: Arm, pose: &Isometry3<f64>, seed: &Joints) -> Joints {
     let opts = IkOptions { closest_to_seed: true, ..IkOptions::default() };
     robot.arm(arm).solve_ik(&IkTarget::full(*pose), seed, &opts).unwrap_or_else(|e| panic!("{e}")).joints
 }
 
-fn point(robot: &Robot, arm: Arm, q: [f64; 7]) -> ArmPoint {
+fn point(robot: &Robot, arm: Arm, q: Joints) -> ArmPoint {
     ArmPoint { joints: q, pose: Pose::from_isometry(&robot.arm(arm).fk(&q)) }
 }
 
 /// A solved waypoint that records its designed position (as the compiler does), forward
 /// kinematics within the IK tolerance of it.
-fn at_designed(robot: &Robot, arm: Arm, q: [f64; 7], at: [f64; 3]) -> ArmPoint {
+fn at_designed(robot: &Robot, arm: Arm, q: Joints, at: [f64; 3]) -> ArmPoint {
     let mut p = point(robot, arm, q);
     p.pose.position = at;
     p
@@ -122,12 +123,12 @@ fn step(index: usize, kind: StepKind, label: &str, actions: Vec<Action>) -> Step
 
 /// Where each arm starts: the right holds the garment at the lift pose, the left waits beside
 /// the table.
-pub fn start_joints(robot: &Robot) -> PerArm<[f64; 7]> {
+pub fn start_joints(robot: &Robot) -> PerArm<Joints> {
     start_joints_holding(robot, [0.55, 0.01, 0.40])
 }
 
 /// [`start_joints`] with the right arm holding at `hold` (pointing down).
-pub fn start_joints_holding(robot: &Robot, hold: [f64; 3]) -> PerArm<[f64; 7]> {
+pub fn start_joints_holding(robot: &Robot, hold: [f64; 3]) -> PerArm<Joints> {
     // Seeded from Baxter's untucked pose (as the compiler seeds start poses): elbows out, clear
     // of the head.
     let untucked_right = [0.08, -1.0, 1.19, 1.94, -0.67, 1.03, 0.5];
@@ -139,7 +140,7 @@ pub fn start_joints_holding(robot: &Robot, hold: [f64; 3]) -> PerArm<[f64; 7]> {
 }
 
 /// IK clear of the workcell and of the other arm at `other`.
-fn collision_free_ik(robot: &Robot, arm: Arm, pose: &Isometry3<f64>, seed: &[f64; 7], other: &[f64; 7]) -> [f64; 7] {
+fn collision_free_ik(robot: &Robot, arm: Arm, pose: &Isometry3<f64>, seed: &Joints, other: &Joints) -> Joints {
     let (_, cell) = robot_cell();
     let model = drape_robot::CollisionModel::with_workcell(robot, &cell);
     let opts = IkOptions { closest_to_seed: true, ..IkOptions::default() };
@@ -153,12 +154,12 @@ fn collision_free_ik(robot: &Robot, arm: Arm, pose: &Isometry3<f64>, seed: &[f64
 /// down in `n` pieces (joints solved along the line, each seeded from the previous).
 fn grasp_waypoints(
     robot: &Robot,
-    from: [f64; 7],
-    right: [f64; 7],
+    from: Joints,
+    right: Joints,
     target: [f64; 3],
     n: usize,
     approach: &Approach,
-) -> Vec<[f64; 7]> {
+) -> Vec<Joints> {
     let mut q = from;
     let mut out = vec![from];
     for (k, p) in grasp_positions(target, n, approach).into_iter().flatten().enumerate() {
@@ -221,7 +222,7 @@ fn timed(mut steps: Vec<Step>) -> Vec<Step> {
 fn sealed(
     robot: &Robot,
     description: &str,
-    start: PerArm<[f64; 7]>,
+    start: PerArm<Joints>,
     steps: Vec<Step>,
     fine_tune_slots: Vec<FineTuneSlot>,
 ) -> Plan {
@@ -262,7 +263,7 @@ fn sealed(
 /// is the compiler's, with spacing `resolution` (or the compiler's own, if that is finer).
 pub fn grasp_plan(
     robot: &Robot,
-    start: PerArm<[f64; 7]>,
+    start: PerArm<Joints>,
     designed: [f64; 3],
     envelope: Envelope,
     offset: [f64; 3],
@@ -274,7 +275,7 @@ pub fn grasp_plan(
 /// [`grasp_plan`] with another [`Approach`].
 pub fn grasp_plan_from(
     robot: &Robot,
-    start: PerArm<[f64; 7]>,
+    start: PerArm<Joints>,
     designed: [f64; 3],
     envelope: Envelope,
     offset: [f64; 3],
@@ -316,7 +317,7 @@ pub fn grasp_plan_from(
     // The verified grid (the compiler's): every waypoint but the first shifted and solved.
     let resolution = resolution.min(drape_compiler::verify::envelope_resolution(&envelope, &BackendOptions::default()));
     // One entry per waypoint of the tagged trajectories: the pre-grasp's end is the approach's start.
-    let per_waypoint = |q: &[[f64; 7]]| -> Vec<[f64; 7]> { [&q[..2], &q[1..]].concat() };
+    let per_waypoint = |q: &[Joints]| -> Vec<Joints> { [&q[..2], &q[1..]].concat() };
     let mut samples = vec![EnvelopeSample { correction: [0.0; 3], joints: per_waypoint(&qs) }];
     for c in drape_compiler::verify::envelope_grid(&envelope, resolution).into_iter().skip(1) {
         let shifted = grasp_waypoints(
@@ -378,7 +379,7 @@ pub fn yaw(q: UnitQuaternion<f64>, a: f64) -> UnitQuaternion<f64> {
 
 /// A plan that pushes the garment off the table: the right arm carries it from the lift pose past
 /// the table's right-hand edge (y = -0.70 m) and lets go, then waits for it to fall.
-pub fn push_off_plan(robot: &Robot, start: PerArm<[f64; 7]>) -> Plan {
+pub fn push_off_plan(robot: &Robot, start: PerArm<Joints>) -> Plan {
     let beside = ik(robot, Arm::Right, &down([0.45, -0.82, 0.10]), &start.right);
     let mut carry = Trajectory {
         motion: Motion::Joint,
