@@ -24,7 +24,9 @@ use drape_sim::{GarmentSpec, SceneOptions};
 fn points(spec: &GarmentSpec, size: [f64; 2], pair: &str) -> Option<([f64; 2], [f64; 2])> {
     let [w, h] = size;
     match (spec.dimensions, pair) {
-        (Dimensions::Towel { .. }, "long-edge") => Some(if w >= h { ([0.0, 0.0], [w, 0.0]) } else { ([0.0, 0.0], [0.0, h]) }),
+        (Dimensions::Towel { .. }, "long-edge") => {
+            Some(if w >= h { ([0.0, 0.0], [w, 0.0]) } else { ([0.0, 0.0], [0.0, h]) })
+        }
         (Dimensions::Top { body_width, body_length, sleeve_width, .. }, _) => {
             let side = (w - body_width) / 2.0;
             match pair {
@@ -108,7 +110,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             world.open_gripper(Arm::Left)?;
             world.open_gripper(Arm::Right)?;
             world.advance(0.5)?;
-            move_both(&mut world, [[end[0] + 0.1, y0 + half, end[1] + 0.1], [end[0] + 0.1, y0 - half, end[1] + 0.1]], 0.2)?;
+            move_both(
+                &mut world,
+                [[end[0] + 0.1, y0 + half, end[1] + 0.1], [end[0] + 0.1, y0 - half, end[1] + 0.1]],
+                0.2,
+            )?;
             world.advance(1.5)?;
             let after = world.coverage().map_or(0.0, |c| c.ratio);
             if let Some(dir) = std::env::var_os("PNG") {
