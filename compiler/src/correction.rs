@@ -200,6 +200,10 @@ impl Checker<'_> {
 
     /// Collision checks of the joint interpolation from `a` to `b` (ends excluded).
     fn motion(&mut self, a: &Joints, b: &Joints, at: &str) -> Result<(), CorrectionRefused> {
+        let chain = self.robot.arm(self.slot.arm);
+        if !(chain.within_limits(a) && chain.within_limits(b)) {
+            return Err(self.refuse(at, "the motion starts or ends beyond the joint limits"));
+        }
         let n = (max_delta(a, b) / self.opts.collision_step).ceil() as usize;
         for k in 1..n {
             let q = lerp(a, b, k as f64 / n as f64);

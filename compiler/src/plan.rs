@@ -40,8 +40,9 @@ use std::path::{Path, PathBuf};
 use drape_core::{Arm, Pose, StrategyId};
 use serde::{Deserialize, Serialize};
 
-/// The plan schema version this build writes and reads (2: [`Header::digest`]).
-pub const PLAN_SCHEMA: u32 = 2;
+/// The plan schema version this build writes and reads (2: [`Header::digest`]; 3: the zero
+/// correction's verified sample is the designed path, and every sample keeps the waypoint's orientation).
+pub const PLAN_SCHEMA: u32 = 3;
 
 /// How deep a plan file's RON may nest (a compiled plan nests about 10 levels plus two per
 /// routine call; the front end allows [`crate::bounds::MAX_NESTING`] of those).
@@ -467,7 +468,8 @@ pub struct FineTuneSlot {
 pub struct VerifiedEnvelope {
     /// Grid spacing of the samples, metres.
     pub resolution: f64,
-    /// One sample per grid point inside the envelope (the centre, zero correction, first).
+    /// One sample per grid point inside the envelope (the centre, zero correction, first: its
+    /// joints are the designed path's, exactly).
     pub samples: Vec<EnvelopeSample>,
 }
 
@@ -477,7 +479,8 @@ pub struct EnvelopeSample {
     /// The correction, metres, base axes.
     pub correction: [f64; 3],
     /// For each waypoint of the slot's tagged trajectories, in plan order, the solved joints of
-    /// the slot's arm with the correction applied.
+    /// the slot's arm with the correction applied: the waypoint's stored pose moved by it, its
+    /// orientation kept (the target the runtime solves for).
     pub joints: Vec<[f64; 7]>,
 }
 

@@ -22,9 +22,11 @@
 //!   previous motion of that arm), step times and durations add up;
 //! - **grippers**: the plan ends with the garment released;
 //! - **fine-tune slots**: search radius, offset and envelope finite and within bounds, the
-//!   verified samples inside the envelope and covering its grid at the stated resolution, each
-//!   sample's joints within limits, at the shifted waypoints and collision-free, including the
-//!   motions into and out of the shifted grasp; every shifted trajectory is measured first.
+//!   verified samples inside the envelope and covering its grid at the stated resolution, the
+//!   first (the zero correction) the designed path joint for joint, each sample's joints within
+//!   limits, at the shifted waypoints (position and orientation, the target the runtime solves)
+//!   and collision-free, including the motions into and out of the shifted grasp; every shifted
+//!   trajectory is measured first.
 //!
 //! A plan that passes becomes a [`VerifiedPlan`], which only this module can make and which the
 //! runtime's executor requires. Every [`PlanFault`] names the step, action, waypoint, arm and
@@ -408,6 +410,23 @@ fn unit(v: &[f64; 3]) -> bool {
     finite(v) && ((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() - 1.0).abs() <= 1e-6
 }
 
+/// How many pieces a joint-space interpolation from `a` to `b` (both arms) is sampled in, at most
+/// `step` radians apart; `None` when an end lies beyond its arm's joint limits (or is not finite):
+/// such a motion is refused, and its sampling would never end (a joint edited to 1e300).
+fn pieces(target: &Target, a: &PerArm<Joints>, b: &PerArm<Joints>, step: f64) -> Option<usize> {
+    let within = |q: &PerArm<Joints>| Arm::BOTH.iter().all(|&arm| target.robot.arm(arm).within_limits(q.get(arm)));
+    if !(within(a) && within(b)) {
+        return None;
+    }
+    let d = max_delta(&a.left, &b.left).max(max_delta(&a.right, &b.right));
+    Some((d / step).ceil() as usize)
+}
+
+/// The fault of a motion whose end lies beyond the joint limits.
+fn beyond_limits(what: &str) -> PlanFault {
+    PlanFault::new(FaultKind::JointLimit, format!("{what} starts or ends beyond the joint limits"))
+}
+
 fn max_delta(a: &Joints, b: &Joints) -> f64 {
     (0..7).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max)
 }
@@ -760,8 +779,10 @@ impl<'a> Verifier<'a> {
         step: f64,
         place: impl Fn(PlanFault) -> PlanFault,
     ) -> bool {
-        let d = max_delta(&a.left, &b.left).max(max_delta(&a.right, &b.right));
-        let n = (d / step).ceil() as usize;
+        let Some(n) = pieces(self.target, a, b, step) else {
+            self.push(place(beyond_limits("the motion")));
+            return false;
+        };
         for k in 1..n {
             let u = k as f64 / n as f64;
             let q = PerArm { left: lerp(&a.left, &b.left, u), right: lerp(&a.right, &b.right, u) };
@@ -1275,6 +1296,16 @@ impl<'a> Verifier<'a> {
         if samples.first().is_none_or(|s| s.correction != [0.0; 3]) {
             self.push(fault("the first verified sample is not the zero correction".into()));
         }
+        // The zero correction is the designed path: it seeds every run-time solve near it, so it
+        // must be exactly what was verified as the plan's trajectories.
+        let designed = tagged.iter().flat_map(|p| p.trajectory.points.iter().filter_map(|w| w.arm(slot.arm)));
+        if let Some(first) = samples.first()
+            && (first.joints.len() != designed.clone().count()
+                || first.joints.iter().zip(designed).any(|(q, w)| max_delta(q, &w.joints) > 1e-9))
+        {
+            self.push(fault("its zero-correction sample is not the designed path".into()).at(slot.step, None, Some(0)));
+            return;
+        }
         if let Some((k, s)) =
             samples.iter().enumerate().find(|(_, s)| !finite(&s.correction) || !slot.envelope.contains(s.correction))
         {
@@ -1370,17 +1401,17 @@ impl<'a> Verifier<'a> {
             let fk = chain.fk(q);
             let want = Vector3::from(ap.pose.position) + Vector3::from(sample.correction) * points[k].share;
             let d = (fk.translation.vector - want).norm();
-            let z_fk = fk.rotation * Vector3::z();
-            let z_want = unit_quaternion(&ap.pose.orientation).map(|r| r * Vector3::z());
-            let tilt = z_want.map_or(f64::INFINITY, |z| z_fk.angle(&z));
-            if !(d <= POSITION_TOLERANCE && tilt <= 2.0 * ROTATION_TOLERANCE) {
+            // The whole orientation, yaw about the fingers included: the runtime solves for the
+            // stored one, so a sample turned about the gripper's axis is not evidence of that.
+            let turn = unit_quaternion(&ap.pose.orientation).map_or(f64::INFINITY, |r| fk.rotation.angle_to(&r));
+            if !(d <= POSITION_TOLERANCE && turn <= 2.0 * ROTATION_TOLERANCE) {
                 return Some(
                     PlanFault::new(
                         FaultKind::FineTune,
                         format!(
-                            "waypoint {k}'s joints put the gripper {} mm from the shifted waypoint and tilt it {} deg",
+                            "waypoint {k}'s joints put the gripper {} mm from the shifted waypoint and turn it {} deg from its orientation",
                             num(d * 1e3),
-                            num(tilt.to_degrees())
+                            num(turn.to_degrees())
                         ),
                     )
                     .numbers(d, POSITION_TOLERANCE),
@@ -1409,7 +1440,10 @@ impl<'a> Verifier<'a> {
         if sample.joints.len() > 1 {
             let a = sample.joints[0];
             let b = sample.joints[1];
-            let steps = (max_delta(&a, &b) / self.opts.envelope_motion_step).ceil() as usize;
+            let (from, to) = (pair(slot.arm, a, other), pair(slot.arm, b, other));
+            let Some(steps) = pieces(self.target, &from, &to, self.opts.envelope_motion_step) else {
+                return Some(beyond_limits("the motion to the shifted pre-grasp"));
+            };
             for s in 1..steps {
                 let c = pair(slot.arm, lerp(&a, &b, s as f64 / steps as f64), other);
                 if collides(&c) {
@@ -1433,8 +1467,9 @@ impl<'a> Verifier<'a> {
             }
             let mut from = base;
             *from.get_mut(slot.arm) = *last;
-            let d = max_delta(&from.left, &to.left).max(max_delta(&from.right, &to.right));
-            let steps = ((d / self.opts.envelope_motion_step).ceil() as usize).max(1);
+            let Some(steps) = pieces(self.target, &from, &to, self.opts.envelope_motion_step) else {
+                return Some(beyond_limits("the motion out of the shifted grasp"));
+            };
             for s in 1..steps {
                 let u = s as f64 / steps as f64;
                 let c = PerArm { left: lerp(&from.left, &to.left, u), right: lerp(&from.right, &to.right, u) };

@@ -175,6 +175,46 @@ fn a_widened_envelope_and_a_huge_search_radius_are_refused() {
 }
 
 #[test]
+fn samples_that_are_not_the_runtime_s_solution_are_refused() {
+    // The gripper turned about its own axis (the wrist roll negated) keeps the position and the
+    // pointing direction: a sample of another grasp yaw than the one the runtime solves for.
+    for n in [0, 1] {
+        let mut p = towel3();
+        let sample = &mut p.fine_tune_slots[0].verified.samples[n];
+        let last = sample.joints.len() - 1;
+        sample.joints[last][6] = -sample.joints[last][6] + 0.5;
+        let f = refused(&sealed(p), FaultKind::FineTune);
+        let want = if n == 0 { "zero-correction sample is not the designed path" } else { "deg from its orientation" };
+        assert!(f.to_string().contains(want), "{f}");
+    }
+}
+
+#[test]
+fn a_joint_edited_to_a_huge_value_anywhere_is_refused_promptly() {
+    // Sampling a motion to a joint at 1e300 rad would never end; every such edit is a limit fault.
+    let plan = towel3();
+    let moves: Vec<(usize, usize)> = plan
+        .steps
+        .iter()
+        .enumerate()
+        .flat_map(|(s, st)| {
+            (0..st.actions.len()).filter(move |&a| matches!(st.actions[a], Action::Move(_))).map(move |a| (s, a))
+        })
+        .collect();
+    for (s, a) in moves {
+        let mut p = plan.clone();
+        let Action::Move(t) = &mut p.steps[s].actions[a] else { unreachable!() };
+        let k = 1.min(t.points.len() - 1);
+        let w = &mut t.points[k];
+        let point = w.left.as_mut().or(w.right.as_mut()).expect("an arm");
+        point.joints[0] = 1e300;
+        let t0 = Instant::now();
+        refused(&sealed(p), FaultKind::JointLimit);
+        assert!(t0.elapsed().as_secs_f64() < 30.0, "step {s} action {a}: {:?}", t0.elapsed());
+    }
+}
+
+#[test]
 fn a_relabelled_plan_is_refused() {
     let mut p = towel3();
     p.header.strategy = "towel/4".parse().unwrap();
@@ -265,7 +305,7 @@ fn corruption_late_in_the_plan_is_found_on_load() {
 
 #[test]
 fn a_deeply_nested_plan_file_is_an_error_not_a_crash() {
-    let deep = format!("(schema: 2, header: {}{})", "[".repeat(20_000), "]".repeat(20_000));
+    let deep = format!("(schema: 3, header: {}{})", "[".repeat(20_000), "]".repeat(20_000));
     let e = Plan::from_ron(&deep, Path::new("deep.plan.ron")).unwrap_err();
     assert!(e.to_string().contains("corrupt"), "{e}");
 }

@@ -304,9 +304,13 @@ mod edits {
                 edited.seal();
             }
             if let Some(now) = sent_by(&edited, plan.start.joints) {
+                let at = match &e {
+                    Edit::Number { which, .. } => which.get(pointers).as_str(),
+                    _ => "",
+                };
                 prop_assert!(
                     equivalent(sent, &now),
-                    "{e:?} (resealed: {reseal}) was accepted and sends other commands"
+                    "{e:?} at {at:?} (resealed: {reseal}) was accepted and sends other commands"
                 );
                 if !reseal {
                     prop_assert!(edited == *plan, "{e:?} was accepted with its old digest");

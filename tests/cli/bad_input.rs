@@ -135,7 +135,7 @@ fn generate(tmp: &Path) {
     );
     write(&tmp.join("long-shape.drape"), format!("strategy {long}/3 {{\n}}\n"));
     // A plan file nested 20,000 deep.
-    let deep = format!("(schema: 2, header: {}{})", "[".repeat(20_000), "]".repeat(20_000));
+    let deep = format!("(schema: 3, header: {}{})", "[".repeat(20_000), "]".repeat(20_000));
     write(&tmp.join("deep.plan.ron"), &deep);
     // The real plan of towel/3, compiled now, and edits of it.
     let good = tmp.join("plans/good");
@@ -208,7 +208,7 @@ fn generate(tmp: &Path) {
     let mut p = plan.clone();
     p.header.hashes.workcell = "0".repeat(64);
     save(tmp, "other-workcell-resealed", &sealed(p));
-    let text = plan.to_ron().replacen("schema: 2", "schema: 1", 1);
+    let text = plan.to_ron().replacen("schema: 3", "schema: 1", 1);
     write(&tmp.join("plans/schema-1/towel-3.plan.ron"), text);
 }
 

@@ -1,19 +1,21 @@
 //! Fine-tune envelopes verified on a grid (the [`VerifiedEnvelope`] contract of `plan.rs`).
 //!
 //! For every correction `c` of the grid, every waypoint of the grasp's tagged trajectories
-//! except the first (where the arm already is) is shifted by `c` and solved by IK, seeded from
-//! the previous shifted waypoint; each shifted configuration is collision-checked, and so is the
-//! free-space motion from the arm's start to the shifted pre-grasp. The transition from each
-//! shifted final waypoint into the next trajectory is checked when that trajectory is built.
+//! except the first (where the arm already is) is shifted by `c` and solved by IK for the
+//! waypoint's stored pose moved by `c` (the target the runtime solves, orientation included),
+//! seeded as the runtime seeds it; each shifted configuration is collision-checked, and so is the
+//! free-space motion from the arm's start to the shifted pre-grasp. The zero correction is the
+//! designed path itself, joint for joint. The transition from each shifted final waypoint into the
+//! next trajectory is checked when that trajectory is built.
 
 use std::time::Instant;
 
 use drape_core::Arm;
 use drape_grammar::diagnostics::Code;
-use drape_robot::{IkOptions, Joints};
+use drape_robot::nalgebra::Vector3;
+use drape_robot::{IkOptions, IkTarget, Joints};
 
-use super::{Lowerer, Pending, fmt_cm, ik_target, lerp_q};
-use crate::geometry::add_scaled;
+use super::{Lowerer, Pending, fmt_cm, lerp_q};
 use crate::ir;
 use crate::plan::{Action, Envelope, EnvelopeSample, PerArm, Plan, Trajectory, VerifiedEnvelope};
 
@@ -90,9 +92,10 @@ impl Lowerer<'_> {
                 Envelope::Box { half_extents } => ir::Correction::Box { half_extents },
             };
             let (resolution, grid) = grid(&c, self.opts.envelope_resolution);
-            let mut samples = Vec::new();
+            let mut samples = plan.fine_tune_slots[id].verified.samples.clone();
             let mut failures = Vec::new();
-            for c in grid {
+            // The zero correction stays the designed path (verified as the plan's trajectories).
+            for c in grid.into_iter().skip(1) {
                 match crate::correction::verify_correction(
                     plan,
                     id,
@@ -135,9 +138,6 @@ impl Lowerer<'_> {
                     "lower the garment's max_stretch, or move the stretch where the arms have room to part",
                 );
             }
-            if samples.is_empty() {
-                samples = plan.fine_tune_slots[id].verified.samples.clone();
-            }
             plan.fine_tune_slots[id].verified = VerifiedEnvelope { resolution, samples };
         }
         self.stats.envelopes += t0.elapsed().as_secs_f64();
@@ -149,19 +149,18 @@ impl Lowerer<'_> {
         &mut self,
         slot: usize,
         arm: Arm,
-        o: &ir::Orientation,
         ft: &ir::FineTune,
         trajs: &[Trajectory],
         names: &[&'static str],
     ) -> VerifiedEnvelope {
         let t0 = Instant::now();
         let (resolution, corrections) = grid(&ft.max_correction, self.opts.envelope_resolution);
-        let waypoints: Vec<([f64; 3], Joints, &'static str)> = trajs
+        let waypoints: Vec<(drape_core::Pose, Joints, &'static str)> = trajs
             .iter()
             .enumerate()
             .flat_map(|(i, t)| {
                 let what = names.get(i).copied().unwrap_or("grasp");
-                t.points.iter().filter_map(move |p| p.arm(arm).map(|a| (a.pose.position, a.joints, what)))
+                t.points.iter().filter_map(move |p| p.arm(arm).map(|a| (a.pose, a.joints, what)))
             })
             .collect();
         let other = *self.q.get(arm.other());
@@ -178,19 +177,28 @@ impl Lowerer<'_> {
         let mut failures: Vec<Failure> = Vec::new();
         let mut finals = Vec::new();
         'grid: for c in &corrections {
-            let mut joints = Vec::with_capacity(waypoints.len());
             let Some(first) = waypoints.first() else { break };
+            if *c == [0.0; 3] {
+                // The designed path, verified as the plan's own trajectories.
+                let joints: Vec<Joints> = waypoints.iter().map(|w| w.1).collect();
+                finals.push((*c, *joints.last().expect("non-empty")));
+                samples.push(EnvelopeSample { correction: *c, joints });
+                continue;
+            }
+            let mut joints = Vec::with_capacity(waypoints.len());
             joints.push(first.1);
             let mut prev = first.1;
-            let mut prev_p = first.0;
+            let mut prev_p = first.0.position;
             for (k, (p, designed, what)) in waypoints.iter().enumerate().skip(1) {
                 // One trajectory ends where the next begins: the same point, solved and checked once.
-                if *p == prev_p && k > 1 {
+                if p.position == prev_p && k > 1 {
                     joints.push(prev);
                     continue;
                 }
-                prev_p = *p;
-                let target = ik_target(add_scaled(*p, *c, 1.0), o);
+                prev_p = p.position;
+                let mut pose = p.to_isometry();
+                pose.translation.vector += Vector3::from(*c);
+                let target = IkTarget::full(pose);
                 // Seeded as the runtime will seed it: from the designed path, then from the
                 // previous shifted waypoint.
                 let solved = chain

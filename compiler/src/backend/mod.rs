@@ -1028,7 +1028,7 @@ impl<'a> Lowerer<'a> {
             names.push("retreat");
         }
         if let (Some(slot), Some(ft)) = (slot, &g.fine_tune) {
-            let verified = self.verify_envelope(slot, g.arm, &o, ft, &trajs, &names);
+            let verified = self.verify_envelope(slot, g.arm, ft, &trajs, &names);
             self.slots.push(plan::FineTuneSlot {
                 id: slot,
                 step: index,
