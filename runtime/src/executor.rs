@@ -505,7 +505,7 @@ impl<'a> Executor<'a> {
             Stop::Fail(format!("step {step} refers to fine-tune slot {slot_id}, which the plan does not have"))
         })?;
         let fail = |e: finetune::FineTuneError| Stop::Fail(e.to_string());
-        let (correction, nearest, cloud_points, garment_points) = match self.opts.fine_tune_mode {
+        let (correction, nearest, cloud_points, garment_points, other_corner) = match self.opts.fine_tune_mode {
             FineTuneMode::Designed => {
                 trace.write(Record::Note {
                     step: Some(step),
@@ -514,7 +514,7 @@ impl<'a> Executor<'a> {
                         backend.name()
                     ),
                 })?;
-                ([0.0; 3], slot.designed, 0, 0)
+                ([0.0; 3], slot.designed, 0, 0, None)
             }
             FineTuneMode::Measure => {
                 let camera = self.workcell.camera(self.opts.camera).ok_or_else(|| {
@@ -542,7 +542,8 @@ impl<'a> Executor<'a> {
                 let other = slot.arm.other();
                 let at =
                     |arm: Arm| -> [f64; 3] { self.robot.arm(arm).fk(state.joints.get(arm)).translation.vector.into() };
-                let (nearest, c) = if let drape_compiler::plan::Feature::Span { axis, .. } = slot.feature {
+                let (nearest, c, other_corner) = if let drape_compiler::plan::Feature::Span { axis, .. } = slot.feature
+                {
                     let (a, b) = (at(slot.arm), at(other));
                     let now = (0..3).map(|i| (a[i] - b[i]) * axis[i]).sum::<f64>();
                     let span = self.held_span.ok_or_else(|| {
@@ -564,12 +565,13 @@ impl<'a> Executor<'a> {
                             (0..3).map(|i| c[i] * axis[i]).sum::<f64>() * 100.0
                         ),
                     })?;
-                    (a, c)
+                    (a, c, None)
                 } else {
                     let holder = self.plan_holds_other(step, slot.arm).then(|| at(other));
-                    finetune::pick(slot, &garment, cloud.len(), holder).map_err(fail)?
+                    let (p, c) = finetune::pick(slot, &garment, cloud.len(), holder).map_err(fail)?;
+                    (p, c, finetune::other_corner(slot, &garment, holder, p))
                 };
-                (c, nearest, cloud.len(), garment.len())
+                (c, nearest, cloud.len(), garment.len(), other_corner)
             }
         };
         // Exactly the compiler's checks on this correction, from where the arms really are; a
@@ -578,10 +580,32 @@ impl<'a> Executor<'a> {
         let (plan, robot, checks) = (self.plan, self.robot, self.opts.checks);
         let (current, other) = (*self.last_target.get(arm), *self.last_target.get(arm.other()));
         let model = self.collision();
-        let verified = drape_compiler::correction::verify_correction(
-            plan, slot_id, correction, current, other, robot, model, &checks,
-        )
-        .map_err(|e| Stop::Fail(format!("{e}; refused, nothing moved")))?;
+        let verify = |c: [f64; 3]| {
+            drape_compiler::correction::verify_correction(plan, slot_id, c, current, other, robot, model, &checks)
+        };
+        let (verified, correction, nearest) = match (verify(correction), other_corner) {
+            (Ok(v), _) => (v, correction, nearest),
+            (Err(e), None) => return Err(Stop::Fail(format!("{e}; refused, nothing moved"))),
+            // A corner that cannot be grasped: the far end of the other lower edge serves as well.
+            (Err(e), Some((p, c))) => match verify(c) {
+                Ok(v) => {
+                    trace.write(Record::Note {
+                        step: Some(step),
+                        message: format!(
+                            "fine-tune slot {slot_id}: the corner at ({:.3}, {:.3}, {:.3}) cannot be grasped ({}); grasping the corner on the other side of the lowest point, at ({:.3}, {:.3}, {:.3})",
+                            nearest[0], nearest[1], nearest[2], e.reason, p[0], p[1], p[2]
+                        ),
+                    })?;
+                    (v, c, p)
+                }
+                Err(e2) => {
+                    return Err(Stop::Fail(format!(
+                        "{e}; the corner on the other side cannot be grasped either: {}; refused, nothing moved",
+                        e2.reason
+                    )));
+                }
+            },
+        };
         let (seed_correction, max_seed) = (verified.seed_correction, verified.max_seed_distance);
         let (inside, checks) = (verified.inside_compiled_envelope, verified.collision_checks);
         for (place, trajectory) in verified.trajectories {

@@ -217,13 +217,7 @@ pub fn pick(
     holder: Option<[f64; 3]>,
 ) -> Result<([f64; 3], [f64; 3]), FineTuneError> {
     let candidates: Vec<&[f64; 3]> = garment.iter().filter(|p| in_search(slot, p)).collect();
-    // The corner's edge starts at the garment's lowest point, wherever it is: a search region cut
-    // above the table (where the fingers clear it) must not make its floor the garment's bottom.
-    let garment_lowest = garment.iter().min_by(|a, b| a[2].total_cmp(&b[2])).copied();
-    // The corner's band: a fraction of the hanging depth below the gripper that holds the garment
-    // (or below the highest candidate without one).
-    let top = holder.map(|h| h[2]).unwrap_or_else(|| candidates.iter().map(|p| p[2]).fold(f64::MIN, f64::max));
-    let band = garment_lowest.map_or(0.0, |l| CORNER_BAND * (top - l[2]).max(0.0));
+    let corner = CornerBand::of(garment, &candidates, holder);
     let score = |p: &[f64; 3]| -> f64 {
         match slot.feature {
             Feature::Nearest => -dist(p, &slot.designed),
@@ -231,12 +225,7 @@ pub fn pick(
             Feature::Extreme { direction: d } => p[0] * d[0] + p[1] * d[1] + p[2] * d[2],
             // Not a point feature (see `span_correction`): the designed point stands.
             Feature::Span { .. } => -dist(p, &slot.designed),
-            Feature::Corner => match garment_lowest {
-                Some(l) if p[2] <= l[2] + band => {
-                    ((p[0] - l[0]).powi(2) + (p[1] - l[1]).powi(2)).sqrt() - CORNER_RISE_PENALTY * (p[2] - l[2])
-                }
-                _ => f64::MIN,
-            },
+            Feature::Corner => corner.score(p),
         }
     };
     let picked = candidates.iter().max_by(|a, b| score(a).total_cmp(&score(b))).copied().copied().ok_or(
@@ -255,6 +244,63 @@ pub fn pick(
         return Err(FineTuneError::OutsideEnvelope { slot: slot.id, correction, envelope: slot.envelope });
     }
     Ok((picked, correction))
+}
+
+/// Where [`Feature::Corner`] measures from: the garment's lowest point, and the height band above it
+/// that candidates must lie in.
+struct CornerBand {
+    lowest: Option<[f64; 3]>,
+    band: f64,
+}
+
+impl CornerBand {
+    fn of(garment: &[[f64; 3]], candidates: &[&[f64; 3]], holder: Option<[f64; 3]>) -> CornerBand {
+        // The corner's edge starts at the garment's lowest point, wherever it is: a search region
+        // cut above the table (where the fingers clear it) must not make its floor the bottom.
+        let lowest = garment.iter().min_by(|a, b| a[2].total_cmp(&b[2])).copied();
+        // The band: a fraction of the hanging depth below the gripper that holds the garment (or
+        // below the highest candidate without one).
+        let top = holder.map(|h| h[2]).unwrap_or_else(|| candidates.iter().map(|p| p[2]).fold(f64::MIN, f64::max));
+        let band = lowest.map_or(0.0, |l| CORNER_BAND * (top - l[2]).max(0.0));
+        CornerBand { lowest, band }
+    }
+
+    fn score(&self, p: &[f64; 3]) -> f64 {
+        match self.lowest {
+            Some(l) if p[2] <= l[2] + self.band => {
+                ((p[0] - l[0]).powi(2) + (p[1] - l[1]).powi(2)).sqrt() - CORNER_RISE_PENALTY * (p[2] - l[2])
+            }
+            _ => f64::MIN,
+        }
+    }
+}
+
+/// The far end of the *other* lowest edge, for a [`Feature::Corner`] slot whose first pick
+/// `first` cannot be grasped: the best corner candidate on the other side of the garment's lowest
+/// point (horizontally). Hanging from a corner, a rectangle's two lower edges run from its lowest
+/// corner to the two corners adjacent to the held one, in opposite directions: either end makes
+/// the held corner and the grasped one the two ends of an edge. `None` for other features, or
+/// when no candidate lies on the other side.
+pub fn other_corner(
+    slot: &FineTuneSlot,
+    garment: &[[f64; 3]],
+    holder: Option<[f64; 3]>,
+    first: [f64; 3],
+) -> Option<([f64; 3], [f64; 3])> {
+    if slot.feature != Feature::Corner {
+        return None;
+    }
+    let candidates: Vec<&[f64; 3]> = garment.iter().filter(|p| in_search(slot, p)).collect();
+    let corner = CornerBand::of(garment, &candidates, holder);
+    let l = corner.lowest?;
+    let away = [first[0] - l[0], first[1] - l[1]];
+    let picked = candidates
+        .into_iter()
+        .filter(|p| (p[0] - l[0]) * away[0] + (p[1] - l[1]) * away[1] < 0.0 && corner.score(p) > f64::MIN)
+        .max_by(|a, b| corner.score(a).total_cmp(&corner.score(b)))
+        .copied()?;
+    let correction: [f64; 3] = std::array::from_fn(|i| picked[i] + slot.offset[i] - slot.designed[i]);
+    correction.iter().all(|c| c.is_finite()).then_some((picked, correction))
 }
 
 /// The correction of a span slot ([`Feature::Span`]): how far the slot's arm moves along the slot's
@@ -337,6 +383,23 @@ mod tests {
         let slot = corner_slot([0.6, 0.15, 0.1], Envelope::Box { half_extents: [0.25, 0.45, 0.40] });
         let (picked, _) = pick(&slot, &sheet, sheet.len(), Some(holder)).unwrap();
         assert!(dist(&picked, &d) <= 0.02, "picked {picked:?}, corner {d:?}");
+    }
+
+    /// The far end of the lowest edge cannot be grasped: the best corner candidate on the other side
+    /// of the lowest point, in the same band; none for a feature that is not a corner.
+    #[test]
+    fn the_other_corner_lies_across_the_lowest_point() {
+        let holder = [0.6, 0.2, 0.7];
+        let (sheet, d, c) = sheet_from_a_corner(holder);
+        let slot = corner_slot([0.6, 0.15, 0.1], Envelope::Box { half_extents: [0.25, 0.45, 0.40] });
+        let (picked, _) = pick(&slot, &sheet, sheet.len(), Some(holder)).unwrap();
+        let (other, correction) = other_corner(&slot, &sheet, Some(holder), picked).expect("a candidate");
+        assert!((other[1] - c[1]) * (d[1] - c[1]) < 0.0, "other {other:?}, lowest {c:?}, first {d:?}");
+        assert!(other[2] <= c[2] + CORNER_BAND * (holder[2] - c[2]) + 1e-9);
+        assert!(in_search(&slot, &other));
+        assert_eq!(correction, std::array::from_fn(|i| other[i] - slot.designed[i]));
+        let nearest = FineTuneSlot { feature: Feature::Nearest, ..slot };
+        assert_eq!(other_corner(&nearest, &sheet, Some(holder), picked), None);
     }
 
     /// A search region cut above the table (where the fingers clear it) leaves the garment's

@@ -126,3 +126,48 @@ fn the_library_grasps_two_corners_of_one_edge_and_lays_the_towel_flat() {
     assert!(robot.sim.dropped().is_none());
     assert!(after >= 0.90 && after > before + 0.4, "coverage {before:.3} -> {after:.3}");
 }
+
+/// A small towel (random garment 504, 30 x 45 cm; design data, seed below 1000) hanging from towel/1's regrasped corner: the
+/// far end of the lowest edge lies where the right gripper would meet the left wrist, so the
+/// run-time verification refuses it; the far end of the other lower edge is verified and grasped
+/// instead (traced), and the run completes.
+#[test]
+fn a_corner_that_cannot_be_grasped_gives_way_to_the_one_across_the_lowest_point() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../strategies");
+    let target = Target::load(&dir.join("workcell.ron")).unwrap();
+    let (library, _) = Library::compile(std::slice::from_ref(&dir), &target);
+    let id = StrategyId { shape: Shape::Towel, configuration: Configuration::new(1).unwrap() };
+    let plan = library.get(id).expect("towel/1 is in the library and passes its checks");
+    let scene = SimScene {
+        shape: Shape::Towel,
+        garment: drape_sim::GarmentRef::Random(504),
+        configuration: id.configuration,
+        seed: 100,
+        lift_arm: Arm::Right,
+    };
+    let opts = drape_runtime::run::RunOptions::default();
+    let prepared = prepare(&scene, &target.workcell, &opts.scene).unwrap();
+    let mut sim = SimBackend::new(
+        prepared.world,
+        target.robot.clone(),
+        target.workcell.clone(),
+        &plan.start,
+        scene.seed,
+        opts.start_settle,
+    )
+    .unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("run.jsonl");
+    let mut trace = TraceWriter::create(&path).unwrap();
+    let execution =
+        Executor::new(plan, &target.robot, &target.workcell, ExecutorOptions::default()).run(&mut sim, &mut trace);
+    drop(trace);
+    assert!(matches!(execution.outcome, Outcome::Completed), "{:?}", execution.outcome);
+    let text = std::fs::read_to_string(&path).unwrap();
+    let note = text.lines().find(|l| l.contains("cannot be grasped")).expect("the refused corner is traced");
+    assert!(note.contains("collide") && note.contains("on the other side of the lowest point"), "{note}");
+    // The grasp made is the one the note names, verified at run time.
+    let edge_end = execution.corrections.iter().find(|c| c.slot == 1).expect("slot 1 was fine-tuned");
+    let named = format!("({:.3}, {:.3}, {:.3})", edge_end.nearest[0], edge_end.nearest[1], edge_end.nearest[2]);
+    assert!(note.contains(&format!("at {named}")), "{note} / {named}");
+}
