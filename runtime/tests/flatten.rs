@@ -66,20 +66,26 @@ fn adjacent_corners(flat: [f64; 2], size: [f64; 2]) -> Vec<[f64; 2]> {
 /// Towel #4 (30 x 50 cm) lifted by configuration 6: the library's `flatten` regrasps the lowest
 /// point and the far end of the lowest edge, both measured on the simulated depth camera's cloud,
 /// and lays the garment down along that edge with both grippers opening together.
-#[test]
-fn the_library_grasps_two_corners_of_one_edge_and_lays_the_towel_flat() {
+/// The repository's library compiled against its workcell, and the simulated robot at the start
+/// of towel/`configuration` with `garment` lifted by that configuration's segment.
+struct Setup {
+    target: Target,
+    library: Library,
+    id: StrategyId,
+    sim: SimBackend,
+    /// Coverage of the crumpled garment before the lift.
+    before: f64,
+    /// The garment's flat size, metres.
+    size: [f64; 2],
+}
+
+fn towel_run(configuration: u8, garment: drape_sim::GarmentRef, seed: u64) -> Setup {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../strategies");
     let target = Target::load(&dir.join("workcell.ron")).unwrap();
     let (library, _) = Library::compile(std::slice::from_ref(&dir), &target);
-    let id = StrategyId { shape: Shape::Towel, configuration: Configuration::new(6).unwrap() };
-    let plan = library.get(id).expect("towel/6 is in the library and passes its checks");
-    let scene = SimScene {
-        shape: Shape::Towel,
-        garment: drape_sim::GarmentRef::Catalogue(4),
-        configuration: id.configuration,
-        seed: 1,
-        lift_arm: Arm::Right,
-    };
+    let id = StrategyId { shape: Shape::Towel, configuration: Configuration::new(configuration).unwrap() };
+    let plan = library.get(id).unwrap_or_else(|| panic!("{id} is in the library and passes its checks"));
+    let scene = SimScene { shape: Shape::Towel, garment, configuration: id.configuration, seed, lift_arm: Arm::Right };
     let opts = drape_runtime::run::RunOptions::default();
     let prepared = prepare(&scene, &target.workcell, &opts.scene).unwrap();
     let before = prepared.coverage_before.ratio;
@@ -93,6 +99,14 @@ fn the_library_grasps_two_corners_of_one_edge_and_lays_the_towel_flat() {
         opts.start_settle,
     )
     .unwrap();
+    Setup { target, library, id, sim, before, size }
+}
+
+#[test]
+fn the_library_grasps_two_corners_of_one_edge_and_lays_the_towel_flat() {
+    let Setup { target, library, id, sim, before, size } = towel_run(6, drape_sim::GarmentRef::Catalogue(4), 1);
+    let plan = library.get(id).unwrap();
+    let opts = drape_runtime::run::RunOptions::default();
     let mut robot = Recorded { sim, gripper_commands: Vec::new() };
     let tmp = tempfile::tempdir().unwrap();
     let mut trace = TraceWriter::create(&tmp.path().join("run.jsonl")).unwrap();
@@ -133,29 +147,8 @@ fn the_library_grasps_two_corners_of_one_edge_and_lays_the_towel_flat() {
 /// instead (traced), and the run completes.
 #[test]
 fn a_corner_that_cannot_be_grasped_gives_way_to_the_one_across_the_lowest_point() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../strategies");
-    let target = Target::load(&dir.join("workcell.ron")).unwrap();
-    let (library, _) = Library::compile(std::slice::from_ref(&dir), &target);
-    let id = StrategyId { shape: Shape::Towel, configuration: Configuration::new(1).unwrap() };
-    let plan = library.get(id).expect("towel/1 is in the library and passes its checks");
-    let scene = SimScene {
-        shape: Shape::Towel,
-        garment: drape_sim::GarmentRef::Random(504),
-        configuration: id.configuration,
-        seed: 100,
-        lift_arm: Arm::Right,
-    };
-    let opts = drape_runtime::run::RunOptions::default();
-    let prepared = prepare(&scene, &target.workcell, &opts.scene).unwrap();
-    let mut sim = SimBackend::new(
-        prepared.world,
-        target.robot.clone(),
-        target.workcell.clone(),
-        &plan.start,
-        scene.seed,
-        opts.start_settle,
-    )
-    .unwrap();
+    let Setup { target, library, id, mut sim, .. } = towel_run(1, drape_sim::GarmentRef::Random(504), 100);
+    let plan = library.get(id).unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let path = tmp.path().join("run.jsonl");
     let mut trace = TraceWriter::create(&path).unwrap();
