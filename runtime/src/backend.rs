@@ -106,6 +106,9 @@ pub enum BackendError {
         /// What happened and what to do, e.g. `closed fully on nothing (position 0.0%)`.
         reason: String,
     },
+    /// The robot cannot be commanded: its motors are disabled or an e-stop holds it.
+    #[error("the robot cannot move: {0}")]
+    NotEnabled(String),
     /// No usable camera frame.
     #[error("no depth frame from the {camera:?} camera: {reason}")]
     Camera {

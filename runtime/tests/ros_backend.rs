@@ -255,6 +255,67 @@ fn a_robot_that_stops_answering_is_stale_within_the_limit() {
     baxter.state().expect("fresh again");
 }
 
+/// `/robot/state` rules every command: an e-stop mid-motion stops the stream at once (nothing
+/// more is sent: a hold is nothing to send), a disabled robot gets no motion and no gripper command, and
+/// once enabled again the robot moves.
+#[test]
+fn a_robot_that_is_e_stopped_or_disabled_is_sent_nothing() {
+    let Some(master) = shared_master() else { return };
+    let start = start_args();
+    let mut fake = Fake::spawn(master, &fake_args(&["--name", "fake_baxter_estop", "--prefix", "/estop"], &start));
+    let mut baxter = connect("drape_estop", "/estop");
+    let tol = Tolerances::default();
+
+    let stopper = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(600));
+        fake.switch("estop");
+        (fake, Instant::now())
+    });
+    let err = baxter.follow(&long_motion(LEFT_START, 3.0), &tol).unwrap_err();
+    let (mut fake, stopped) = stopper.join().unwrap();
+    let waited = Instant::now().duration_since(stopped).as_secs_f64();
+    match &err {
+        BackendError::NotEnabled(why) => {
+            assert!(why.contains("e-stopped by the e-stop button") && why.contains("release the button"), "{why}")
+        }
+        other => panic!("expected NotEnabled, got {other}"),
+    }
+    println!("e-stop noticed {waited:.3} s after it was pressed");
+    assert!(waited < 0.5, "noticed {waited:.2} s after the e-stop");
+    let count = |fake: &Fake| joint_commands(&fake.received(), Arm::Left).len();
+    let after_stop = count(&fake);
+    assert!(after_stop > 10, "the motion was under way: {after_stop} commands");
+    baxter.hold().expect("holding an e-stopped robot is sending it nothing");
+    let gripper = baxter.gripper(Arm::Right, GripperCommand::Close, &tol);
+    assert!(matches!(gripper, Err(BackendError::NotEnabled(_))), "{gripper:?}");
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(count(&fake), after_stop, "joint commands sent after the e-stop");
+    let grippers = fake.received().iter().filter(|r| matches!(r, Received::Gripper { .. })).count();
+    assert_eq!(grippers, 0, "a gripper command reached an e-stopped robot");
+    // The state stays readable: an operator sees where the arms are.
+    baxter.state().expect("the state of an e-stopped robot");
+
+    fake.switch("disable");
+    fake.switch("enable");
+    fake.switch("disable");
+    std::thread::sleep(Duration::from_millis(200));
+    let here = baxter.state().unwrap().joints.left;
+    match baxter.follow(&long_motion(here, 0.5), &tol) {
+        Err(BackendError::NotEnabled(why)) => {
+            assert!(why.contains("disabled") && why.contains("enable_robot"), "{why}")
+        }
+        other => panic!("expected NotEnabled, got {other:?}"),
+    }
+    std::thread::sleep(Duration::from_millis(100));
+    assert_eq!(count(&fake), after_stop, "a disabled robot was sent a motion");
+
+    fake.switch("enable");
+    std::thread::sleep(Duration::from_millis(200));
+    let here = baxter.state().unwrap().joints.left;
+    baxter.follow(&long_motion(here, 0.5), &tol).expect("moves once enabled");
+    assert!(count(&fake) > after_stop);
+}
+
 #[test]
 fn a_gripper_that_closes_on_nothing_is_an_error() {
     let Some(master) = shared_master() else { return };
@@ -325,6 +386,7 @@ fn no_robot_means_no_connection() {
             assert_eq!(seconds, 1.0);
             assert!(missing.contains("no left arm joints on /nobody/robot/joint_states"), "{missing}");
             assert!(missing.contains("nobody subscribes /nobody/robot/limb/right/joint_command"), "{missing}");
+            assert!(missing.contains("no state on /nobody/robot/state"), "{missing}");
         }
         other => panic!("expected NoRobot, got {other:?}"),
     }

@@ -32,10 +32,13 @@ fn joints_arg(q: &Joints) -> String {
     q.map(|x| x.to_string()).join(",")
 }
 
+/// Runs towel/3 on a fake Baxter under `prefix`; `switch_after` flips one of the fake's switches
+/// that many milliseconds into the plan.
 fn run_on_fake(
     name: &str,
     prefix: &str,
     object_after_setup: bool,
+    switch_after: Option<(u64, &'static str)>,
 ) -> (Plan, drape_runtime::Execution, Vec<Received>, Vec<Record>, f64) {
     let master = shared_master().expect("checked by the caller");
     let (target, plan) = compiled_towel3();
@@ -43,7 +46,7 @@ fn run_on_fake(
     let left = format!("--left={}", joints_arg(&plan.start.joints.left));
     let right = format!("--right={}", joints_arg(&plan.start.joints.right));
     let args = vec!["--name", name, "--prefix", prefix, "--velocity-limited", &left, &right];
-    let mut fake = Fake::spawn(master, &args);
+    let fake = std::sync::Arc::new(std::sync::Mutex::new(Fake::spawn(master, &args)));
     let config = RosConfig {
         node_name: format!("drape_{name}"),
         speed_ratio: Some(0.9),
@@ -56,13 +59,20 @@ fn run_on_fake(
     let g = baxter.gripper(plan.start.holding, GripperCommand::Close, &Tolerances::default()).expect("closes");
     assert!(g.gripping, "{g:?}");
     if !object_after_setup {
-        fake.switch("object absent");
+        fake.lock().unwrap().switch("object absent");
     }
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("ros.jsonl");
     let mut trace = TraceWriter::create(&path).unwrap();
     let opts = ExecutorOptions { fine_tune_mode: FineTuneMode::Designed, ..ExecutorOptions::default() };
     let t0 = Instant::now();
+    if let Some((ms, switch)) = switch_after {
+        let fake = std::sync::Arc::clone(&fake);
+        std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_millis(ms));
+            fake.lock().unwrap().switch(switch);
+        });
+    }
     // Only verified plans run: the compiled plan passes the runtime's load-time verification.
     let verified = drape_compiler::verify(plan.clone(), &target, &drape_compiler::BackendOptions::default())
         .unwrap_or_else(|f| panic!("{}", f.details()));
@@ -70,7 +80,8 @@ fn run_on_fake(
     let wall = t0.elapsed().as_secs_f64();
     let records = read_trace(&path).unwrap().lines.into_iter().map(|l| l.record).collect();
     std::thread::sleep(std::time::Duration::from_millis(300));
-    (plan, exec, fake.received(), records, wall)
+    let received = fake.lock().unwrap().received();
+    (plan, exec, received, records, wall)
 }
 
 #[test]
@@ -78,7 +89,7 @@ fn a_compiled_plan_runs_end_to_end_through_the_ros_backend() {
     if shared_master().is_none() {
         return;
     }
-    let (plan, exec, received, records, wall) = run_on_fake("fake_compiled", "/compiled", true);
+    let (plan, exec, received, records, wall) = run_on_fake("fake_compiled", "/compiled", true, None);
     assert_eq!(exec.outcome, Outcome::Completed, "{exec:?}");
     assert_eq!(exec.steps_completed, plan.steps.len());
     println!(
@@ -124,7 +135,7 @@ fn a_gripper_that_closes_on_nothing_stops_the_compiled_plan() {
     if shared_master().is_none() {
         return;
     }
-    let (plan, exec, received, records, _) = run_on_fake("fake_empty", "/empty", false);
+    let (plan, exec, received, records, _) = run_on_fake("fake_empty", "/empty", false, None);
     // The first grasp of the plan closes on nothing: hold, stop, nothing after it is sent.
     let first_close = plan
         .steps
@@ -147,4 +158,27 @@ fn a_gripper_that_closes_on_nothing_stops_the_compiled_plan() {
     // hold() commanded the arms where they were.
     let left = joint_commands(&received, Arm::Left);
     assert!(!left.is_empty());
+}
+
+#[test]
+fn an_e_stop_in_the_middle_of_the_compiled_plan_stops_it_and_nothing_more_is_sent() {
+    if shared_master().is_none() {
+        return;
+    }
+    let (plan, exec, received, records, _) = run_on_fake("fake_estop", "/estop_plan", true, Some((4000, "estop")));
+    let Outcome::Aborted { step: Some(step), reason } = &exec.outcome else { panic!("{exec:?}") };
+    assert!(*step > 0 && *step < plan.steps.len(), "stopped in step {step}");
+    assert!(reason.contains("e-stopped by the e-stop button") && !reason.contains("also failed"), "{reason}");
+    assert!(records.iter().any(|r| matches!(r, Record::SentTrajectory { .. })), "the plan was under way");
+    // Commands that reached the robot after the e-stop (it refuses them): at most those already
+    // in flight when it was pressed, within one state message.
+    let after = received
+        .iter()
+        .filter(|r| match r {
+            Received::Joint { accepted, .. } | Received::Gripper { accepted, .. } => !accepted,
+            _ => false,
+        })
+        .count();
+    assert!(after <= 3, "{after} commands sent to the e-stopped robot");
+    println!("e-stop 4 s into towel/3: stopped in step {step} ({after} commands in flight): {reason}");
 }

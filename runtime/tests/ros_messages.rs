@@ -13,6 +13,11 @@ use rosrust::Message;
 /// (type, rosrust's md5sum, the sum published in ROS's and Baxter's generated code).
 fn generated() -> Vec<(&'static str, String, &'static str)> {
     vec![
+        (
+            "baxter_core_msgs/AssemblyState",
+            baxter_core_msgs::AssemblyState::md5sum(),
+            "356d9dd237ce73b2667da9235f541933",
+        ),
         ("baxter_core_msgs/JointCommand", baxter_core_msgs::JointCommand::md5sum(), "19bfec8434dd568ab3c633d187c36f2e"),
         (
             "baxter_core_msgs/EndEffectorCommand",
@@ -112,8 +117,12 @@ fn baxter_messages_match_baxter_core_msgs() {
         let file = baxter.join(format!("{}.msg", name.trim_start_matches("baxter_core_msgs/")));
         assert_eq!(canonical(&std::fs::read_to_string(&file).unwrap()), canonical(text), "{}", file.display());
     }
-    let types =
-        ["baxter_core_msgs/JointCommand", "baxter_core_msgs/EndEffectorCommand", "baxter_core_msgs/EndEffectorState"];
+    let types = [
+        "baxter_core_msgs/AssemblyState",
+        "baxter_core_msgs/JointCommand",
+        "baxter_core_msgs/EndEffectorCommand",
+        "baxter_core_msgs/EndEffectorState",
+    ];
     if let Some(sums) = genmsg_md5(&[("baxter_core_msgs", baxter)], &types) {
         for (t, sum) in types.iter().zip(sums) {
             assert_eq!(ours(t), sum, "{t}");

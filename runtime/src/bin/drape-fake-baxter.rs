@@ -13,7 +13,7 @@ use drape_compiler::plan::PerArm;
 use drape_runtime::ros::fake::{self, FakeConfig, FakeDepth, Switch};
 
 /// A fake Baxter: mirrors joint commands into /robot/joint_states, answers gripper commands,
-/// publishes depth images. Switches (`freeze`, `resume`, `object present|absent`, `exit`) come
+/// publishes depth images. Switches (`freeze`, `resume`, `object present|absent`, `disable`, `estop`, `enable`, `exit`) come
 /// from the `<prefix>/fake_baxter/control` topic (std_msgs/String) or, with --stdin, from stdin.
 #[derive(Debug, Parser)]
 #[command(name = "drape-fake-baxter", version)]

@@ -14,8 +14,8 @@ use rosrust::api::Ros;
 use rosrust::{Publisher, Subscriber};
 
 use super::config::{ConfigError, RosConfig};
-use super::convert::{self, GripperReport};
-use super::msg::baxter_core_msgs::{EndEffectorCommand, JointCommand};
+use super::convert::{self, GripperReport, RobotEnable};
+use super::msg::baxter_core_msgs::{AssemblyState, EndEffectorCommand, JointCommand};
 use super::msg::sensor_msgs::{Image, JointState};
 use super::msg::std_msgs::Float64;
 use crate::backend::{BackendError, DepthFrame, GripperState, RobotBackend, RobotState, Tolerances};
@@ -59,6 +59,7 @@ struct Stamped<T> {
 struct Shared {
     joints: PerArm<Option<Stamped<Joints>>>,
     grippers: PerArm<Option<Stamped<GripperReport>>>,
+    robot: Option<Stamped<RobotEnable>>,
     depth: Vec<(CameraRole, Stamped<Result<DepthFrame, String>>)>,
     /// The last malformed state message, reported once as a disconnection.
     bad_state: Option<String>,
@@ -72,6 +73,7 @@ impl Default for Shared {
         Shared {
             joints: PerArm { left: None, right: None },
             grippers: PerArm { left: None, right: None },
+            robot: None,
             depth: Vec::new(),
             bad_state: None,
             master_ok: None,
@@ -98,7 +100,10 @@ fn lock(state: &State) -> MutexGuard<'_, Shared> {
 ///   commands Baxter's electric gripper;
 /// * state: `/robot/joint_states` by joint name and each gripper's `EndEffectorState`;
 /// * depth: a `sensor_msgs/Image` topic per camera (`16UC1` millimetres or `32FC1` metres);
-/// * safety: state older than the allowed age is [`BackendError::Stale`] (or
+/// * safety: nothing is sent unless `/robot/state` (`AssemblyState`, no older than
+///   [`RosConfig::robot_state_max_age`]) says enabled and not e-stopped
+///   ([`BackendError::NotEnabled`]: a motion or gripper command stops, and nothing more is sent);
+///   state older than the allowed age is [`BackendError::Stale`] (or
 ///   [`BackendError::Disconnected`] when the publishing node is gone), a master that stops
 ///   answering for [`RosConfig::master_timeout`] is [`BackendError::Disconnected`], and every
 ///   failure while moving commands the measured position before returning.
@@ -156,6 +161,17 @@ impl RosBackend {
                         }
                         Err(e) => g.bad_state = Some(e),
                     }
+                    s.1.notify_all();
+                })
+                .map_err(master_error)?,
+            );
+        }
+        {
+            let s = Arc::clone(&state);
+            subs.push(
+                ros.subscribe::<AssemblyState, _>(&config.robot_state_topic, 4, move |m| {
+                    let value = RobotEnable::from_msg(&m);
+                    lock(&s).robot = Some(Stamped { value, received: Instant::now(), stamp: 0.0 });
                     s.1.notify_all();
                 })
                 .map_err(master_error)?,
@@ -277,6 +293,9 @@ impl RosBackend {
     ) -> Vec<String> {
         let g = lock(state);
         let mut missing = Vec::new();
+        if g.robot.is_none() {
+            missing.push(format!("no state on {}", config.robot_state_topic));
+        }
         for arm in Arm::BOTH {
             if g.joints.get(arm).is_none() {
                 missing.push(format!("no {arm} arm joints on {}", config.joint_states_topic));
@@ -344,6 +363,23 @@ impl RosBackend {
         Ok((state, PerArm { left: gl.value.clone(), right: gr.value.clone() }))
     }
 
+    /// Whether the robot may be commanded now: its last `/robot/state` is fresh and says enabled,
+    /// not e-stopped ([`BackendError::NotEnabled`] otherwise, or [`BackendError::Stale`]).
+    fn enabled(&self) -> Result<(), BackendError> {
+        let g = lock(&self.state);
+        let Some(robot) = &g.robot else {
+            return Err(BackendError::NotEnabled(format!("no state on {} yet", self.config.robot_state_topic)));
+        };
+        let age = robot.received.elapsed().as_secs_f64();
+        if age > self.config.robot_state_max_age {
+            return Err(BackendError::Stale { age, limit: self.config.robot_state_max_age });
+        }
+        match robot.value.refusal() {
+            Some(why) => Err(BackendError::NotEnabled(why)),
+            None => Ok(()),
+        }
+    }
+
     /// When the joint states stopped: is the node that published them gone? A killed node
     /// stays registered with the master, so its address is probed directly.
     fn publisher_gone(&self) -> Option<String> {
@@ -394,6 +430,7 @@ impl RosBackend {
             }
         }
         let (start_state, _) = self.fresh(tol.max_state_age)?;
+        self.enabled()?;
         let start_limit = self.config.start_tolerance.max(tol.joint);
         for &arm in &arms {
             let target = first.arm(arm).map(|p| p.joints).unwrap_or_default();
@@ -415,6 +452,9 @@ impl RosBackend {
                 Ok(s) => s,
                 Err(e) => return self.hold_and(e),
             };
+            // Disabled or e-stopped mid-motion: the motors are off, so nothing more is sent (a
+            // hold command would wait in the robot for a re-enable).
+            self.enabled()?;
             let mut reached = t >= duration;
             for &arm in &arms {
                 let Some(target) = convert::sample(trajectory, arm, t) else { continue };
@@ -464,6 +504,7 @@ impl RosBackend {
         tol: &Tolerances,
     ) -> Result<GripperState, BackendError> {
         let (_, reports) = self.fresh(tol.max_state_age)?;
+        self.enabled()?;
         let report = reports.get(arm);
         let fail = |reason: String| BackendError::Gripper { arm, reason };
         if report.error {
@@ -494,6 +535,7 @@ impl RosBackend {
         let mut sent_at: Option<Instant> = None;
         loop {
             let (_, reports) = self.fresh(tol.max_state_age)?;
+            self.enabled()?;
             let r = reports.get(arm);
             let echoed = r.command_sender == msg.sender && r.command_sequence == msg.sequence;
             let handled = echoed || (!self.config.gripper_requires_echo && start.elapsed() >= resend);
@@ -620,8 +662,13 @@ impl RobotBackend for RosBackend {
     /// Commands the measured position of both arms (and stops a moving gripper). With stale
     /// state nothing is sent, since an old position could be a jump: the arms then stop by
     /// Baxter's joint command timeout, and the error says so.
+    /// A disabled or e-stopped robot does not move: it is sent nothing (a hold command would wait
+    /// in it for a re-enable), and that is a hold.
     fn hold(&mut self) -> Result<(), BackendError> {
         let (now, reports) = self.fresh(self.config.max_state_age)?;
+        if let Err(BackendError::NotEnabled(_)) = self.enabled() {
+            return Ok(());
+        }
         let mut result = Ok(());
         for arm in Arm::BOTH {
             if let Err(e) = self.send_joints(arm, now.joints.get(arm)) {

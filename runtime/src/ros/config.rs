@@ -23,6 +23,12 @@ pub struct RosConfig {
     pub node_name: String,
     /// `sensor_msgs/JointState` with both arms, by joint name.
     pub joint_states_topic: String,
+    /// `baxter_core_msgs/AssemblyState`: enabled, e-stopped. Nothing is commanded unless it says
+    /// enabled and not stopped.
+    pub robot_state_topic: String,
+    /// The robot state older than this stops any command, seconds (Baxter publishes it
+    /// continuously; `drape robot status` shows at what rate).
+    pub robot_state_max_age: f64,
     /// `baxter_core_msgs/JointCommand` per arm; `{side}` is `left` or `right`.
     pub joint_command_topic: String,
     /// `baxter_core_msgs/EndEffectorCommand` per gripper; `{side}` is `left` or `right`.
@@ -82,6 +88,8 @@ impl Default for RosConfig {
         RosConfig {
             node_name: "drape".into(),
             joint_states_topic: "/robot/joint_states".into(),
+            robot_state_topic: "/robot/state".into(),
+            robot_state_max_age: 1.0,
             joint_command_topic: "/robot/limb/{side}/joint_command".into(),
             gripper_command_topic: "/robot/end_effector/{side}_gripper/command".into(),
             gripper_state_topic: "/robot/end_effector/{side}_gripper/state".into(),
@@ -131,6 +139,7 @@ impl RosConfig {
         let prefix = prefix.trim_end_matches('/');
         for topic in [
             &mut self.joint_states_topic,
+            &mut self.robot_state_topic,
             &mut self.joint_command_topic,
             &mut self.gripper_command_topic,
             &mut self.gripper_state_topic,
@@ -160,6 +169,7 @@ impl RosConfig {
         }
         let topics = [
             ("joint_states_topic", &self.joint_states_topic, false),
+            ("robot_state_topic", &self.robot_state_topic, false),
             ("joint_command_topic", &self.joint_command_topic, true),
             ("gripper_command_topic", &self.gripper_command_topic, true),
             ("gripper_state_topic", &self.gripper_state_topic, true),
@@ -193,6 +203,7 @@ impl RosConfig {
         }
         let positive = [
             ("max_state_age", self.max_state_age),
+            ("robot_state_max_age", self.robot_state_max_age),
             ("start_tolerance", self.start_tolerance),
             ("connect_timeout", self.connect_timeout),
             ("master_check_period", self.master_check_period),
@@ -249,6 +260,7 @@ mod tests {
         assert_eq!(RosConfig::arm_topic(&c.gripper_state_topic, Arm::Right), "/robot/end_effector/right_gripper/state");
         let p = c.with_topic_prefix("/t1/");
         assert_eq!(p.joint_states_topic, "/t1/robot/joint_states");
+        assert_eq!(p.robot_state_topic, "/t1/robot/state");
         assert!(p.depth_topics.iter().all(|d| d.topic.starts_with("/t1/drape/")));
         p.validate().unwrap();
     }

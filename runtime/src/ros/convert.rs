@@ -5,7 +5,7 @@ use drape_core::Arm;
 use drape_robot::CameraRole;
 use drape_robot::{DOF, Joints};
 
-use super::msg::baxter_core_msgs::{EndEffectorState, JointCommand};
+use super::msg::baxter_core_msgs::{AssemblyState, EndEffectorState, JointCommand};
 use super::msg::sensor_msgs::{Image, JointState};
 use crate::backend::{DepthFrame, GripperState};
 
@@ -53,6 +53,63 @@ pub fn arm_positions(state: &JointState, arm: Arm) -> Result<Option<Joints>, Str
 /// A position-mode command for `arm`.
 pub fn joint_command(arm: Arm, joints: &Joints) -> JointCommand {
     JointCommand { mode: JointCommand::POSITION_MODE, command: joints.to_vec(), names: joint_names(arm).to_vec() }
+}
+
+/// What drape reads from Baxter's `/robot/state` (`baxter_core_msgs/AssemblyState`): whether
+/// the motors are enabled and whether an e-stop holds them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct RobotEnable {
+    /// Enabled and ready to operate (not homing, say).
+    pub ready: bool,
+    /// The motors are enabled.
+    pub enabled: bool,
+    /// An e-stop is asserted.
+    pub stopped: bool,
+    /// A component reports an error (not always fatal: Baxter can be enabled with one).
+    pub error: bool,
+    /// `AssemblyState::ESTOP_BUTTON_*`.
+    pub estop_button: u8,
+    /// `AssemblyState::ESTOP_SOURCE_*`.
+    pub estop_source: u8,
+}
+
+impl RobotEnable {
+    /// Reads the message.
+    pub fn from_msg(m: &AssemblyState) -> RobotEnable {
+        RobotEnable {
+            ready: m.ready,
+            enabled: m.enabled,
+            stopped: m.stopped,
+            error: m.error,
+            estop_button: m.estop_button,
+            estop_source: m.estop_source,
+        }
+    }
+
+    /// Why the robot cannot be commanded now, with what to do; `None` when it can (enabled, no
+    /// e-stop). An error flag alone does not stop it: Baxter reports non-fatal errors while
+    /// enabled.
+    pub fn refusal(&self) -> Option<String> {
+        if self.stopped {
+            let source = match self.estop_source {
+                AssemblyState::ESTOP_SOURCE_USER => "the e-stop button",
+                AssemblyState::ESTOP_SOURCE_FAULT => "a joint fault (the motor controller)",
+                AssemblyState::ESTOP_SOURCE_BRAIN => "a lapse of the robot's heartbeat",
+                _ => "an unknown source",
+            };
+            let button = match self.estop_button {
+                AssemblyState::ESTOP_BUTTON_PRESSED => "; release the button, then",
+                _ => ";",
+            };
+            return Some(format!(
+                "it is e-stopped by {source}{button} reset and enable it (`rosrun baxter_tools enable_robot.py -r -e`)"
+            ));
+        }
+        if !self.enabled {
+            return Some("it is disabled; enable it (`rosrun baxter_tools enable_robot.py -e`)".into());
+        }
+        None
+    }
 }
 
 /// What drape reads from an `EndEffectorState`.

@@ -10,7 +10,9 @@
 //!
 //! Failure injection ([`Switch`]), from the bin's stdin or the `<prefix>/fake_baxter/control`
 //! topic (`std_msgs/String`): `freeze` (stop publishing state: a hung robot), `resume`,
-//! `object absent|present` (a gripper that closes on nothing), `exit` (leave the master).
+//! `object absent|present` (a gripper that closes on nothing), `disable`, `estop` (the red
+//! button: `/robot/state` says so, and like Baxter the fake then obeys no command until
+//! `enable`), `exit` (leave the master).
 //! The `drape-fake-baxter` bin runs it; see its `--help`.
 
 use drape_robot::{DOF, Joints};
@@ -25,7 +27,7 @@ use serde::{Deserialize, Serialize};
 
 use super::RosConfig;
 use super::convert::{ELECTRIC_GRIPPER_ID, JOINT_SUFFIXES, joint_names};
-use super::msg::baxter_core_msgs::{EndEffectorCommand, EndEffectorState, JointCommand};
+use super::msg::baxter_core_msgs::{AssemblyState, EndEffectorCommand, EndEffectorState, JointCommand};
 use super::msg::sensor_msgs::{Image, JointState};
 use super::msg::std_msgs;
 
@@ -131,21 +133,32 @@ pub enum Switch {
     Resume,
     /// Whether a closing gripper meets an object.
     Object(bool),
+    /// Disable the motors (`/robot/state` enabled false; commands are ignored).
+    Disable,
+    /// The e-stop button: disabled and stopped.
+    Estop,
+    /// Enabled again (and the e-stop reset).
+    Enable,
     /// Leave the master and stop.
     Exit,
 }
 
 impl Switch {
-    /// Parses `freeze`, `resume`, `object present`, `object absent`, `exit`.
+    /// Parses `freeze`, `resume`, `object present`, `object absent`, `disable`, `estop`, `enable`,
+    /// `exit`.
     pub fn parse(line: &str) -> Result<Switch, String> {
         match line.split_whitespace().collect::<Vec<_>>().as_slice() {
             ["freeze"] => Ok(Switch::Freeze),
             ["resume"] => Ok(Switch::Resume),
             ["object", "present"] => Ok(Switch::Object(true)),
             ["object", "absent"] => Ok(Switch::Object(false)),
+            ["disable"] => Ok(Switch::Disable),
+            ["estop"] => Ok(Switch::Estop),
+            ["enable"] => Ok(Switch::Enable),
             ["exit"] => Ok(Switch::Exit),
             _ => Err(format!(
-                "unknown switch {line:?}; use `freeze`, `resume`, `object present`, `object absent` or `exit`"
+                "unknown switch {line:?}; use `freeze`, `resume`, `object present`, `object absent`, `disable`, \
+                 `estop`, `enable` or `exit`"
             )),
         }
     }
@@ -229,6 +242,20 @@ struct World {
     grippers: PerArm<GripperSim>,
     frozen: bool,
     object: bool,
+    /// What `/robot/state` says; a robot that is not enabled obeys no command.
+    robot: AssemblyState,
+}
+
+/// Baxter's `/robot/state` when enabled and no e-stop is asserted.
+fn enabled_state() -> AssemblyState {
+    AssemblyState {
+        ready: true,
+        enabled: true,
+        stopped: false,
+        error: false,
+        estop_button: AssemblyState::ESTOP_BUTTON_UNPRESSED,
+        estop_source: AssemblyState::ESTOP_SOURCE_NONE,
+    }
 }
 
 fn lock_world(w: &Mutex<World>) -> MutexGuard<'_, World> {
@@ -237,7 +264,8 @@ fn lock_world(w: &Mutex<World>) -> MutexGuard<'_, World> {
 
 fn on_joint_command(world: &mut World, arm: Arm, m: &JointCommand) -> bool {
     let names = joint_names(arm);
-    let valid = m.mode == JointCommand::POSITION_MODE
+    let valid = world.robot.enabled
+        && m.mode == JointCommand::POSITION_MODE
         && m.names.len() == m.command.len()
         && m.command.iter().all(|x| x.is_finite())
         && m.names.iter().all(|n| names.contains(n));
@@ -255,7 +283,7 @@ fn on_joint_command(world: &mut World, arm: Arm, m: &JointCommand) -> bool {
 
 fn on_gripper_command(world: &mut World, arm: Arm, m: &EndEffectorCommand) -> bool {
     // Baxter only obeys commands addressed to the mounted gripper's id.
-    if m.id != ELECTRIC_GRIPPER_ID {
+    if m.id != ELECTRIC_GRIPPER_ID || !world.robot.enabled {
         return false;
     }
     let g = world.grippers.get_mut(arm);
@@ -298,9 +326,11 @@ fn on_gripper_command(world: &mut World, arm: Arm, m: &EndEffectorCommand) -> bo
 
 fn step(world: &mut World, dt: f64, config: &FakeConfig) {
     let object = world.object;
+    let enabled = world.robot.enabled;
     for arm in Arm::BOTH {
         let a = world.arms.get_mut(arm);
-        if a.last_command.is_some_and(|t| t.elapsed().as_secs_f64() > config.command_timeout) {
+        // Disabled, the motors stop where they are (Baxter's arms would sag a little).
+        if !enabled || a.last_command.is_some_and(|t| t.elapsed().as_secs_f64() > config.command_timeout) {
             a.target = a.position;
             a.last_command = None;
         }
@@ -309,6 +339,9 @@ fn step(world: &mut World, dt: f64, config: &FakeConfig) {
             *p += (t - *p).clamp(-max, max);
         }
         let g = world.grippers.get_mut(arm);
+        if !enabled {
+            g.target = g.position;
+        }
         if g.moving {
             let d = g.target - g.position;
             let max = config.gripper_speed * dt;
@@ -425,6 +458,7 @@ pub fn run(
         grippers: PerArm { left: gripper.clone(), right: gripper },
         frozen: false,
         object: config.object,
+        robot: enabled_state(),
     }));
     let report = Arc::new(report);
     let started = Instant::now();
@@ -492,6 +526,7 @@ pub fn run(
     subs.push(control);
 
     let joint_pub = ros.publish::<JointState>(&ros_config.joint_states_topic, 4).map_err(fail)?;
+    let robot_pub = ros.publish::<AssemblyState>(&ros_config.robot_state_topic, 4).map_err(fail)?;
     let gripper_pubs = PerArm {
         left: ros
             .publish::<EndEffectorState>(&RosConfig::arm_topic(&ros_config.gripper_state_topic, Arm::Left), 4)
@@ -525,19 +560,32 @@ pub fn run(
                 Switch::Freeze => w.frozen = true,
                 Switch::Resume => w.frozen = false,
                 Switch::Object(present) => w.object = present,
+                Switch::Disable => w.robot = AssemblyState { ready: false, enabled: false, ..w.robot.clone() },
+                Switch::Estop => {
+                    w.robot = AssemblyState {
+                        ready: false,
+                        enabled: false,
+                        stopped: true,
+                        error: false,
+                        estop_button: AssemblyState::ESTOP_BUTTON_PRESSED,
+                        estop_source: AssemblyState::ESTOP_SOURCE_USER,
+                    }
+                }
+                Switch::Enable => w.robot = enabled_state(),
                 Switch::Exit => return Ok(()),
             }
             continue;
         }
         next += period;
         tick += 1;
-        let (js, gs, frozen) = {
+        let (js, gs, rs, frozen) = {
             let mut w = lock_world(&world);
             step(&mut w, period.as_secs_f64(), &config);
             let now = ros.now();
             (
                 joint_state(&w),
                 PerArm { left: gripper_state(&w.grippers.left, now), right: gripper_state(&w.grippers.right, now) },
+                w.robot.clone(),
                 w.frozen,
             )
         };
@@ -546,6 +594,7 @@ pub fn run(
         }
         // A subscriber that went away is not the fake's failure: keep publishing to the others.
         let _ = joint_pub.send(js);
+        let _ = robot_pub.send(rs);
         let _ = gripper_pubs.left.send(gs.left);
         let _ = gripper_pubs.right.send(gs.right);
         if depth_every > 0 && tick.is_multiple_of(depth_every) {
@@ -578,6 +627,7 @@ mod tests {
             grippers: PerArm { left: g.clone(), right: g },
             frozen: false,
             object: true,
+            robot: enabled_state(),
         }
     }
 

@@ -6,6 +6,7 @@
 //! |---|---|---|
 //! | joint commands | `/robot/limb/<side>/joint_command` | `baxter_core_msgs/JointCommand`, `POSITION_MODE`, `left_s0 .. left_w2` |
 //! | gripper commands | `/robot/end_effector/<side>_gripper/command` | `baxter_core_msgs/EndEffectorCommand`, `go` with `{"position": 0 or 100}` |
+//! | robot state | `/robot/state` | `baxter_core_msgs/AssemblyState`: nothing is sent unless enabled and not e-stopped |
 //! | joint state | `/robot/joint_states` | `sensor_msgs/JointState` (both arms, by joint name) |
 //! | gripper state | `/robot/end_effector/<side>_gripper/state` | `baxter_core_msgs/EndEffectorState` |
 //! | depth | one per camera, configurable | `sensor_msgs/Image`, `16UC1` mm or `32FC1` m |

@@ -6,6 +6,7 @@
 #![allow(missing_docs, clippy::all)]
 
 rosrust::rosmsg_include!(
+    baxter_core_msgs / AssemblyState,
     baxter_core_msgs / JointCommand,
     baxter_core_msgs / EndEffectorCommand,
     baxter_core_msgs / EndEffectorState,
@@ -18,7 +19,8 @@ rosrust::rosmsg_include!(
 /// The definitions, so that editing one rebuilds the generated code (the proc macro reads
 /// the files, but cargo only tracks what the crate includes).
 #[doc(hidden)]
-pub const SOURCES: [(&str, &str); 8] = [
+pub const SOURCES: [(&str, &str); 9] = [
+    ("baxter_core_msgs/AssemblyState", include_str!("../../msg/baxter_core_msgs/msg/AssemblyState.msg")),
     ("baxter_core_msgs/JointCommand", include_str!("../../msg/baxter_core_msgs/msg/JointCommand.msg")),
     ("baxter_core_msgs/EndEffectorCommand", include_str!("../../msg/baxter_core_msgs/msg/EndEffectorCommand.msg")),
     ("baxter_core_msgs/EndEffectorState", include_str!("../../msg/baxter_core_msgs/msg/EndEffectorState.msg")),
