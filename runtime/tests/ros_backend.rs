@@ -410,3 +410,42 @@ fn a_start_far_from_the_first_waypoint_sends_nothing() {
     std::thread::sleep(Duration::from_millis(200));
     assert!(joint_commands(&fake.received(), Arm::Left).is_empty());
 }
+
+/// `drape robot status` underneath: a running fake is ready (state at its rate, both cameras,
+/// every command topic heard); e-stopped, it is not, and says what to do; gone, its topics are
+/// silent. Nothing is published while listening.
+#[test]
+fn the_status_check_sees_what_an_operator_must_know() {
+    let Some(master) = shared_master() else { return };
+    let start = start_args();
+    let mut fake = Fake::spawn(master, &fake_args(&["--name", "fake_baxter_status", "--prefix", "/status"], &start));
+    let config =
+        RosConfig { node_name: "drape_status_check".into(), ..RosConfig::default() }.with_topic_prefix("/status");
+    // The fake starts within the first listen; a second one sees it settled.
+    let _ = drape_runtime::ros::status(&config, Duration::from_millis(1500)).unwrap();
+    let ready = drape_runtime::ros::status(&config, Duration::from_millis(1000)).unwrap();
+    assert!(ready.master_reachable && ready.ready(), "{:#?}", ready.problems);
+    assert!(ready.robot.is_some_and(|r| r.enabled && !r.stopped));
+    let topic = |s: &drape_runtime::ros::RobotStatus, what: &str| {
+        s.topics.iter().find(|t| t.what == what).unwrap_or_else(|| panic!("no {what} in {s:#?}")).clone()
+    };
+    let joints = topic(&ready, "joint states");
+    assert!(joints.rate_hz.is_some_and(|r| (50.0..150.0).contains(&r)), "{joints:?}");
+    assert_eq!(joints.last.as_deref(), Some("left and right arm joints"));
+    let camera = topic(&ready, "shape camera");
+    assert!(camera.rate_hz.is_some_and(|r| (5.0..15.0).contains(&r)), "{camera:?}");
+    assert!(camera.last.as_deref().is_some_and(|l| l.contains("16UC1")), "{camera:?}");
+    assert_eq!(ready.commands.len(), 4);
+    assert!(ready.commands.iter().all(|c| !c.subscribers.is_empty()), "{:?}", ready.commands);
+    assert!(fake.received().is_empty(), "the status check sent {:?}", fake.received());
+
+    fake.switch("estop");
+    let stopped = drape_runtime::ros::status(&config, Duration::from_millis(500)).unwrap();
+    assert!(!stopped.ready());
+    assert!(stopped.problems.iter().any(|p| p.contains("e-stopped by the e-stop button")), "{:?}", stopped.problems);
+
+    fake.kill();
+    let gone = drape_runtime::ros::status(&config, Duration::from_millis(500)).unwrap();
+    assert!(gone.master_reachable && !gone.ready());
+    assert!(gone.problems.iter().any(|p| p.contains("nothing on /status/robot/joint_states")), "{:?}", gone.problems);
+}

@@ -1,4 +1,5 @@
-//! `drape robot`: forward and inverse kinematics, collision checks and URDF import on the command line.
+//! `drape robot`: forward and inverse kinematics, collision checks, URDF import, and whether the
+//! real robot is ready for a run (`status`, over ROS).
 
 use std::path::PathBuf;
 
@@ -67,6 +68,22 @@ enum RobotCommand {
         /// Also report the closest pair within this many metres.
         #[arg(long, value_name = "M")]
         margin: Option<f64>,
+    },
+    /// Whether drape could run on the robot now, without moving it: the ROS master (ROS_MASTER_URI),
+    /// /robot/state (enabled, e-stop), joint and gripper states and their rates, who listens to the
+    /// command topics, the depth cameras' topics and rates, the workcell's camera calibration.
+    /// Exit status 0 when ready, 1 with the problems listed (build with `--features ros`).
+    Status {
+        /// How long to listen to the topics, seconds.
+        #[arg(long, default_value_t = 2.0, value_name = "S")]
+        listen: f64,
+        /// ROS backend settings (RON, every field optional: topics, rates, timeouts); Baxter's
+        /// topic names by default.
+        #[arg(long, value_name = "FILE")]
+        ros_config: Option<PathBuf>,
+        /// Workcell whose camera calibration is reported (default: the built-in lab).
+        #[arg(long, value_name = "FILE")]
+        workcell: Option<PathBuf>,
     },
     /// Generate a robot description from a URDF.
     ImportUrdf {
@@ -263,6 +280,9 @@ fn run_inner(args: RobotArgs, format: Format) -> Result<Exit, Fail> {
             }
             Ok(if pairs.is_empty() { Exit::Ok } else { Exit::Diagnostics })
         }
+        RobotCommand::Status { listen, ros_config, workcell } => {
+            status(*listen, ros_config.as_deref(), workcell.as_deref(), format)
+        }
         RobotCommand::ImportUrdf { file, base, tips, collision_extras, no_collision_extras, output } => {
             let tool_offset = match &args.tool_offset {
                 Some(t) => number(t)?,
@@ -309,4 +329,92 @@ fn run_inner(args: RobotArgs, format: Format) -> Result<Exit, Fail> {
             Ok(Exit::Ok)
         }
     }
+}
+
+/// `drape robot status`.
+#[cfg(feature = "ros")]
+fn status(
+    listen: f64,
+    ros_config: Option<&std::path::Path>,
+    workcell: Option<&std::path::Path>,
+    format: Format,
+) -> Result<Exit, Fail> {
+    use drape_runtime::ros::{RosConfig, status};
+    if !(listen.is_finite() && (0.1..=60.0).contains(&listen)) {
+        return Err(format!("--listen {listen} must be between 0.1 and 60 seconds").into());
+    }
+    let config = match ros_config {
+        Some(p) => RosConfig::load(p).map_err(|e| e.to_string())?,
+        None => RosConfig::default(),
+    };
+    let workcell = match workcell {
+        Some(p) => Workcell::load(p).map_err(|e| e.to_string())?,
+        None => Workcell::default_lab(),
+    };
+    let report = status(&config, std::time::Duration::from_secs_f64(listen)).map_err(|e| e.to_string())?;
+    let cameras: Vec<_> = workcell
+        .cameras
+        .iter()
+        .map(|c| json!({ "name": c.name, "role": c.role, "eye": c.eye, "target": c.target }))
+        .collect();
+    match format {
+        Format::Json => {
+            println!(
+                "{}",
+                json!({ "ready": report.ready(), "status": report, "workcell": workcell.name, "cameras": cameras })
+            )
+        }
+        _ => {
+            let reach = if report.master_reachable { "reachable" } else { "NOT reachable" };
+            println!("ROS master   {} ({reach})", report.master);
+            if report.master_reachable {
+                let robot = match report.robot {
+                    Some(r) if r.refusal().is_none() => format!("enabled{}", if r.ready { ", ready" } else { "" }),
+                    Some(r) if r.stopped => "E-STOPPED".into(),
+                    Some(_) => "DISABLED".into(),
+                    None => "no /robot/state".into(),
+                };
+                println!("robot        {robot}");
+                println!("listened     {:.1} s", report.listened_s);
+                for t in &report.topics {
+                    let rate = t.rate_hz.map_or("   -    ".to_string(), |r| format!("{r:6.1} Hz"));
+                    let age = t.age_s.map_or("never".to_string(), |a| format!("{a:.2} s ago"));
+                    println!("  {:<20} {:<48} {rate}  {age:<11} {}", t.what, t.topic, t.last.as_deref().unwrap_or(""));
+                }
+                for c in &report.commands {
+                    let who =
+                        if c.subscribers.is_empty() { "nobody listens".to_string() } else { c.subscribers.join(", ") };
+                    println!("  {:<20} {:<48} {who}", "commands", c.topic);
+                }
+            }
+            println!("workcell     {}: {} cameras calibrated", workcell.name, workcell.cameras.len());
+            for c in &workcell.cameras {
+                let [x, y, z] = c.eye;
+                println!("  {:<20} {:?}, eye at ({x:.2}, {y:.2}, {z:.2}) m", c.name, c.role);
+            }
+            for w in &report.warnings {
+                println!("warning: {w}");
+            }
+            if report.ready() {
+                println!("ready: drape can run on this robot");
+            } else {
+                println!("not ready:");
+                for p in &report.problems {
+                    println!("  - {p}");
+                }
+            }
+        }
+    }
+    Ok(if report.ready() { Exit::Ok } else { Exit::Diagnostics })
+}
+
+/// `drape robot status` in a build without ROS.
+#[cfg(not(feature = "ros"))]
+fn status(
+    _listen: f64,
+    _ros_config: Option<&std::path::Path>,
+    _workcell: Option<&std::path::Path>,
+    _format: Format,
+) -> Result<Exit, Fail> {
+    Err("`drape robot status` talks to the robot over ROS: build drape with `--features ros` (`scripts/setup.d/ros.sh` installs ROS)".to_string().into())
 }

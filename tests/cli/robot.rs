@@ -218,3 +218,38 @@ fn import_urdf_regenerates_the_committed_description() {
     let committed = std::fs::read_to_string(super::support::repo().join("robot/baxter.ron")).unwrap();
     assert_eq!(std::fs::read_to_string(&out).unwrap(), committed);
 }
+
+/// `drape robot status` with no master at ROS_MASTER_URI: not ready, says what to start, at once
+/// (a port probe, not rosrust's TCP timeout). Against a running robot: `runtime/tests/ros_backend.rs`.
+#[cfg(feature = "ros")]
+#[test]
+fn status_without_a_master_is_not_ready_and_says_what_to_start() {
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let started = std::time::Instant::now();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_drape"))
+        .args(["--format", "json", "robot", "status", "--listen", "0.2"])
+        .env("ROS_MASTER_URI", format!("http://127.0.0.1:{port}"))
+        .env("ROS_HOSTNAME", "localhost")
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(started.elapsed() < std::time::Duration::from_secs(10));
+    let v = json(&o);
+    assert_eq!(v["ready"], false);
+    assert_eq!(v["status"]["master_reachable"], false);
+    let problem = v["status"]["problems"][0].as_str().unwrap();
+    assert!(problem.contains(&format!("127.0.0.1:{port}")) && problem.contains("start `roscore`"), "{problem}");
+    assert_eq!(v["cameras"].as_array().map(Vec::len), Some(2), "the workcell's calibration is reported");
+
+    let bad = drape(&["robot", "status", "--ros-config", "tests/cli/robot.rs"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(stderr(&bad).contains("ros config field `file`"), "{}", stderr(&bad));
+}
+
+#[cfg(not(feature = "ros"))]
+#[test]
+fn status_needs_the_ros_build() {
+    let o = drape(&["robot", "status"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--features ros"), "{}", stderr(&o));
+}

@@ -153,6 +153,17 @@ impl RosConfig {
         self
     }
 
+    /// Reads a RON file of the fields to change (the others keep their defaults) and checks it.
+    pub fn load(path: &std::path::Path) -> Result<RosConfig, ConfigError> {
+        let field = "file";
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError { field, message: format!("cannot read {}: {e}", path.display()) })?;
+        let config: RosConfig =
+            ron::from_str(&text).map_err(|e| ConfigError { field, message: format!("{}:{e}", path.display()) })?;
+        config.validate()?;
+        Ok(config)
+    }
+
     /// The depth topic of `camera`, if configured.
     pub fn depth_topic(&self, camera: CameraRole) -> Option<&str> {
         self.depth_topics.iter().find(|d| d.camera == camera).map(|d| d.topic.as_str())
@@ -290,5 +301,19 @@ mod tests {
         assert_eq!(c.command_rate, 50.0);
         assert_eq!(c.joint_states_topic, "/robot/joint_states");
         assert!(ron::from_str::<RosConfig>("(comand_rate: 50.0)").is_err());
+    }
+
+    #[test]
+    fn a_file_names_where_it_is_wrong() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("ros.ron");
+        std::fs::write(&path, "(\n  robot_state_max_age: 2.0,\n)").unwrap();
+        assert_eq!(RosConfig::load(&path).unwrap().robot_state_max_age, 2.0);
+        std::fs::write(&path, "(\n  comand_rate: 50.0,\n)").unwrap();
+        let e = RosConfig::load(&path).unwrap_err().to_string();
+        assert!(e.contains("ros.ron:2:") && e.contains("comand_rate"), "{e}");
+        std::fs::write(&path, "(command_rate: 1.0)").unwrap();
+        assert_eq!(RosConfig::load(&path).unwrap_err().field, "command_rate");
+        assert!(RosConfig::load(&dir.path().join("none.ron")).unwrap_err().to_string().contains("cannot read"));
     }
 }

@@ -16,7 +16,8 @@
 //! definitions are drape's copies in `runtime/msg/` of Baxter's `baxter_core_msgs` and ROS's
 //! `sensor_msgs`/`std_msgs`; their MD5 sums are tested against the robot's.
 //!
-//! [`fake`] is a stand-in Baxter node (the `drape-fake-baxter` bin) for tests and dry runs.
+//! [`status`] listens without moving anything and says whether drape could run now (`drape robot
+//! status`). [`fake`] is a stand-in Baxter node (the `drape-fake-baxter` bin) for tests and dry runs.
 //!
 //! ```no_run
 //! use drape_runtime::ros::{RosBackend, RosConfig};
@@ -34,7 +35,9 @@ mod config;
 pub mod convert;
 pub mod fake;
 pub mod msg;
+mod status;
 
 pub use backend::{ConnectError, RosBackend};
 pub use config::{ConfigError, DepthTopic, MIN_COMMAND_RATE, RosConfig, SIDE};
-pub use convert::joint_names;
+pub use convert::{RobotEnable, joint_names};
+pub use status::{CommandTopic, RobotStatus, TopicStatus, status};
