@@ -156,11 +156,12 @@ pub fn bind(
         Some(reason) => Refusal::RefusedPlan { strategy: id, reason: reason.to_string() },
         None => Refusal::MissingStrategy { strategy: id },
     })?;
-    let source = if shape.source == Source::Oracle || configuration.source == Source::Oracle {
-        Source::Oracle
-    } else {
-        Source::Models
-    };
+    // The weakest evidence names the binding: ground truth or a declaration, not perception,
+    // whenever either part was one.
+    let source = [Source::Oracle, Source::Operator]
+        .into_iter()
+        .find(|s| shape.source == *s || configuration.source == *s)
+        .unwrap_or(Source::Models);
     Ok(Binding {
         strategy: id,
         source,

@@ -17,6 +17,9 @@ pub enum Source {
     Oracle,
     /// Trained GarNet / KCNet models.
     Models,
+    /// The operator said what hangs in the gripper (`--shape`, `--configuration` on the robot):
+    /// no perception happened.
+    Operator,
 }
 
 impl Source {
@@ -25,6 +28,7 @@ impl Source {
         match self {
             Source::Oracle => "oracle",
             Source::Models => "models",
+            Source::Operator => "operator",
         }
     }
 
@@ -33,6 +37,7 @@ impl Source {
         match self {
             Source::Oracle => "oracle (simulator ground truth, not a perception result)",
             Source::Models => "models (GarNet + KCNet)",
+            Source::Operator => "declared by the operator (--shape, --configuration), not recognised",
         }
     }
 }
@@ -54,6 +59,11 @@ impl ShapeEvidence {
     /// The ground truth.
     pub fn oracle(shape: Shape) -> ShapeEvidence {
         ShapeEvidence { source: Source::Oracle, shape: Some(shape), vote_share: 1.0, frames: 0 }
+    }
+
+    /// What the operator declared.
+    pub fn declared(shape: Shape) -> ShapeEvidence {
+        ShapeEvidence { source: Source::Operator, ..ShapeEvidence::oracle(shape) }
     }
 
     /// From the GSM rule's decision; `classes` is the model's class order (shape names).
@@ -89,6 +99,11 @@ impl ConfigurationEvidence {
         let mut probabilities = vec![0.0; 50];
         probabilities[id.class_index()] = 1.0;
         ConfigurationEvidence { source: Source::Oracle, probabilities, restricted_to: None }
+    }
+
+    /// What the operator declared: probability 1 for `id`.
+    pub fn declared(id: StrategyId) -> ConfigurationEvidence {
+        ConfigurationEvidence { source: Source::Operator, ..ConfigurationEvidence::oracle(id) }
     }
 
     /// From KCNet's 50 log-probabilities.

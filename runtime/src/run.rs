@@ -10,6 +10,7 @@ use drape_robot::{Robot, Workcell};
 use drape_sim::scene::SceneOptions;
 use serde::{Deserialize, Serialize};
 
+use crate::backend::RobotBackend;
 use crate::binding::{Gates, bind};
 use crate::executor::{Executor, ExecutorOptions, Outcome};
 use crate::library::Library;
@@ -343,6 +344,85 @@ pub fn run_sim(
     result.worst_placement = backend.worst_placement();
     result.frames = frames;
     result.report = report;
+    result.reason = reason;
+    result.steps = (execution.steps_completed, plan.steps.len());
+    result.corrections = execution.corrections.iter().map(|c| c.correction).collect();
+    result.wall_s = started.elapsed().as_secs_f64();
+    Ok(result)
+}
+
+/// Runs the pipeline on a live robot (`drape run --backend ros`): the evidence says what hangs in
+/// the gripper (the operator's declaration, or perception), the library binds the plan, and the
+/// executor verifies, fine-tunes on the robot's depth frames and executes it. The robot must
+/// already hold the garment at the plan's start: the executor checks both before it sends
+/// anything. No coverage is measured (there is no top camera).
+pub fn run_live(
+    backend: &mut dyn RobotBackend,
+    library: &Library,
+    robot: &Robot,
+    workcell: &Workcell,
+    (shape, configuration): (ShapeEvidence, ConfigurationEvidence),
+    opts: &RunOptions,
+    mut trace: TraceWriter,
+) -> Result<RunResult, RunError> {
+    let started = Instant::now();
+    opts.gates.validate().map_err(RunError::Options)?;
+    let source = if shape.source == configuration.source { shape.source } else { Source::Operator };
+    let scene = format!("the garment the robot holds ({} backend)", backend.name());
+    trace.write(Record::Start {
+        drape_version: env!("CARGO_PKG_VERSION").into(),
+        backend: backend.name().into(),
+        perception: source.name().into(),
+        scene: scene.clone(),
+    })?;
+    let mut result = RunResult {
+        report: RunReport {
+            backend: backend.name().into(),
+            perception: source.name().into(),
+            shape: shape.shape.map(|s| s.to_string()),
+            configuration: None,
+            garment: None,
+            plan: None,
+            outcome: "refused".into(),
+            coverage_before: None,
+            coverage_after: None,
+            dropped: false,
+            duration_s: 0.0,
+            trace: trace.path().to_path_buf(),
+        },
+        reason: None,
+        scene,
+        steps: (0, 0),
+        corrections: Vec::new(),
+        wall_s: 0.0,
+        dropped: None,
+        worst_placement: None,
+        frames: Vec::new(),
+    };
+    trace.write(Record::Shape(shape.clone()))?;
+    trace.write(Record::Configuration(configuration.clone()))?;
+    let binding = match bind(library, &shape, &configuration, &opts.gates) {
+        Ok(b) => b,
+        Err(refusal) => {
+            trace.write(Record::Refused(refusal.clone()))?;
+            trace.write(outcome("refused", Some(refusal.to_string()), None, None, None, None))?;
+            result.reason = Some(refusal.to_string());
+            result.wall_s = started.elapsed().as_secs_f64();
+            return Ok(result);
+        }
+    };
+    trace.write(Record::Bound(binding.clone()))?;
+    result.report.configuration = Some(binding.strategy.configuration.get());
+    result.report.plan = Some(binding.strategy.to_string());
+    let plan = library.get(binding.strategy).expect("bind only returns strategies of the library");
+    let execution = Executor::new(plan, robot, workcell, opts.executor).run(backend, &mut trace);
+    let (name, reason, step) = match &execution.outcome {
+        Outcome::Completed => ("completed", None, None),
+        Outcome::Aborted { step, reason } => ("aborted", Some(reason.clone()), *step),
+    };
+    trace.write(outcome(name, reason.clone(), step, Some(binding.strategy), None, None))?;
+    result.report.outcome = name.into();
+    result.report.duration_s = execution.robot_time;
     result.reason = reason;
     result.steps = (execution.steps_completed, plan.steps.len());
     result.corrections = execution.corrections.iter().map(|c| c.correction).collect();

@@ -182,3 +182,76 @@ fn an_e_stop_in_the_middle_of_the_compiled_plan_stops_it_and_nothing_more_is_sen
     assert!(after <= 3, "{after} commands sent to the e-stopped robot");
     println!("e-stop 4 s into towel/3: stopped in step {step} ({after} commands in flight): {reason}");
 }
+
+/// `drape run --backend ros` underneath (`run::run_live`): the operator declares what hangs, the
+/// library binds towel/3, and the executor runs it over ROS to the end; the trace carries the
+/// declaration as such (not as a perception result) and the outcome. A declaration the library
+/// has no plan for is refused with nothing sent.
+#[test]
+fn a_declared_garment_runs_its_plan_through_the_live_pipeline() {
+    let Some(master) = shared_master() else { return };
+    use drape_core::{Configuration, Shape, StrategyId};
+    use drape_runtime::perception::{ConfigurationEvidence, ShapeEvidence, Source};
+    use drape_runtime::run::{RunOptions, run_live};
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let target = Target::load(&repo.join("strategies/workcell.ron")).unwrap();
+    let (library, _) = drape_runtime::Library::compile(&[repo.join("strategies")], &target);
+    let id = StrategyId { shape: Shape::Towel, configuration: Configuration::new(3).unwrap() };
+    let plan = library.get(id).expect("towel/3");
+    let left = format!("--left={}", joints_arg(&plan.start.joints.left));
+    let right = format!("--right={}", joints_arg(&plan.start.joints.right));
+    let fake = Fake::spawn(master, &["--name", "fake_live", "--prefix", "/live", "--velocity-limited", &left, &right]);
+    let config = RosConfig {
+        node_name: "drape_live".into(),
+        speed_ratio: Some(0.9),
+        connect_timeout: 10.0,
+        master_timeout: MASTER_TIMEOUT,
+        ..RosConfig::default()
+    };
+    let mut baxter = drape_runtime::ros::RosBackend::connect(config.with_topic_prefix("/live")).expect("connects");
+    baxter.gripper(plan.start.holding, GripperCommand::Close, &Tolerances::default()).expect("holds the garment");
+    let mut opts = RunOptions::default();
+    opts.executor.fine_tune_mode = FineTuneMode::Designed;
+    let dir = tempfile::tempdir().unwrap();
+
+    let result = run_live(
+        &mut baxter,
+        &library,
+        &target.robot,
+        &target.workcell,
+        (ShapeEvidence::declared(Shape::Towel), ConfigurationEvidence::declared(id)),
+        &opts,
+        TraceWriter::create(&dir.path().join("live.jsonl")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(result.report.outcome, "completed", "{:?}", result.reason);
+    assert_eq!((result.report.backend.as_str(), result.report.perception.as_str()), ("ros", "operator"));
+    assert_eq!(result.report.plan.as_deref(), Some("towel/3"));
+    assert_eq!(result.steps, (plan.steps.len(), plan.steps.len()));
+    let records: Vec<Record> =
+        read_trace(&dir.path().join("live.jsonl")).unwrap().lines.into_iter().map(|l| l.record).collect();
+    assert!(
+        matches!(records.first(), Some(Record::Start { backend, perception, .. }) if backend == "ros" && perception == "operator")
+    );
+    assert!(records.iter().any(|r| matches!(r, Record::Bound(b) if b.source == Source::Operator)));
+    assert!(matches!(records.last(), Some(Record::Outcome { outcome, .. }) if outcome == "completed"));
+    let sent = joint_commands(&fake.received(), Arm::Left).len();
+
+    // A library without the declared pair: the run is refused, nothing is sent.
+    let missing = StrategyId { shape: Shape::Jeans, configuration: Configuration::new(9).unwrap() };
+    let gone = drape_runtime::Library::from_plans(Vec::new(), &target).0;
+    let refused = run_live(
+        &mut baxter,
+        &gone,
+        &target.robot,
+        &target.workcell,
+        (ShapeEvidence::declared(Shape::Jeans), ConfigurationEvidence::declared(missing)),
+        &opts,
+        TraceWriter::create(&dir.path().join("refused.jsonl")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(refused.report.outcome, "refused");
+    assert!(refused.reason.as_deref().is_some_and(|r| r.contains("jeans/9")), "{:?}", refused.reason);
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    assert_eq!(joint_commands(&fake.received(), Arm::Left).len(), sent, "a refused run sent commands");
+}

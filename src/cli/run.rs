@@ -31,6 +31,9 @@ pub enum Perception {
     Oracle,
     /// Trained GarNet and KCNet models from `--models DIR` (build with `--features torch`).
     Models,
+    /// What the operator says hangs in the gripper: `--shape` and `--configuration` (`ros` only;
+    /// labelled as a declaration in every output).
+    Operator,
 }
 
 /// How fine-tune slots are taken.
@@ -97,6 +100,10 @@ pub struct RunArgs {
     /// slot's verified centre; for diagnosing strategies).
     #[arg(long, value_enum, default_value_t = FineTune::Measure)]
     fine_tune: FineTune,
+    /// `--backend ros`: the ROS backend's settings (RON, every field optional: topics, rates,
+    /// timeouts); Baxter's topic names by default.
+    #[arg(long, value_name = "FILE")]
+    ros_config: Option<PathBuf>,
     /// `--backend csv`: where the CSV goes (default: beside the trace, `.csv`).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -243,6 +250,7 @@ pub(crate) fn sim_run(
         min_configuration_probability: gates.min_configuration_probability,
         no_shape_restriction: false,
         fine_tune: FineTune::Measure,
+        ros_config: None,
         out: None,
         frames,
     };
@@ -294,13 +302,25 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
         (None, Some(_)) => Perception::Models,
         (None, None) => Perception::Oracle,
     };
-    if args.backend == Backend::Ros {
-        return usage(
-            format,
-            "`drape run --backend ros` needs a garment recognised by trained models on the real robot, which this \
-             build does not wire into `drape run`; the ROS backend is exercised end to end by `cargo test -p \
-             drape-runtime --features ros` (a compiled plan on the fake Baxter)",
-        );
+    match (args.backend, perception) {
+        (Backend::Ros, Perception::Oracle) => {
+            return usage(
+                format,
+                "the oracle is the simulator's ground truth; on the robot say what hangs in the gripper: \
+                 `--perception operator --shape S --configuration C`",
+            );
+        }
+        (Backend::Ros, Perception::Models) => {
+            return usage(
+                format,
+                "recognising the garment from the robot's camera topics is not wired into `drape run --backend ros` \
+                 yet; say what hangs in the gripper: `--perception operator --shape S --configuration C`",
+            );
+        }
+        (Backend::Sim | Backend::Csv, Perception::Operator) => {
+            return usage(format, "--perception operator is for `--backend ros`; the simulator knows what it hangs");
+        }
+        _ => {}
     }
     #[cfg(not(feature = "torch"))]
     if perception == Perception::Models {
@@ -360,6 +380,9 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
         }
         return run_csv(&args, &lib, &target, trace, &path, format);
     }
+    if args.backend == Backend::Ros {
+        return run_ros(&args, &lib, &load, &origin, &target, gates, trace, &path, format);
+    }
     // The simulated lift uses the arm the library's strategy for the true pair starts with (the
     // right arm when there is none): on a real robot the lift arm is fixed, and a plan that starts
     // with the other arm holding is refused by the executor before anything moves.
@@ -393,7 +416,23 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
         },
         None => None,
     };
-    let exit = if result.report.outcome == "completed" { Exit::Ok } else { Exit::Abort };
+    let exit = print_result(&result, &lib, &load, &origin, &path, format);
+    if let (Some(w), Some(dir)) = (&written, &args.frames) {
+        let sheet = w.sheet.as_ref().map_or(String::new(), |p| format!(", {}", p.display()));
+        eprintln!("frames: {} pictures in {}{sheet}", w.frames.len(), dir.display());
+    }
+    exit
+}
+
+/// Prints a run's result (JSON: the report) and returns its exit status.
+fn print_result(
+    result: &RunResult,
+    lib: &Library,
+    load: &LoadReport,
+    origin: &str,
+    path: &Path,
+    format: Format,
+) -> Exit {
     match format {
         Format::Json => match serde_json::to_string(&result.report) {
             Ok(s) => {
@@ -407,13 +446,77 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
             }
             Err(e) => return usage(format, format!("cannot print JSON: {e}")),
         },
-        _ => print_human(&result, &lib, &load, &origin, &path),
+        _ => print_human(result, lib, load, origin, path),
     }
-    if let (Some(w), Some(dir)) = (&written, &args.frames) {
-        let sheet = w.sheet.as_ref().map_or(String::new(), |p| format!(", {}", p.display()));
-        eprintln!("frames: {} pictures in {}{sheet}", w.frames.len(), dir.display());
+    if result.report.outcome == "completed" { Exit::Ok } else { Exit::Abort }
+}
+
+/// `drape run --backend ros`: the declared garment's plan on the robot at `ROS_MASTER_URI`.
+#[cfg(feature = "ros")]
+#[allow(clippy::too_many_arguments)]
+fn run_ros(
+    args: &RunArgs,
+    lib: &Library,
+    load: &LoadReport,
+    origin: &str,
+    target: &Target,
+    gates: Gates,
+    trace: TraceWriter,
+    path: &Path,
+    format: Format,
+) -> Exit {
+    use drape_runtime::perception::{ConfigurationEvidence, ShapeEvidence};
+    use drape_runtime::ros::{RosBackend, RosConfig};
+    let config = match &args.ros_config {
+        Some(p) => match RosConfig::load(p) {
+            Ok(c) => c,
+            Err(e) => return usage(format, e),
+        },
+        None => RosConfig::default(),
+    };
+    // Nothing has moved yet: a robot that is not there is an aborted run, not a usage error.
+    let mut robot = match RosBackend::connect(config) {
+        Ok(r) => r,
+        Err(e) => return super::fail(format, Exit::Abort, None, None, format!("{e}; nothing moved")),
+    };
+    let id = drape_core::StrategyId { shape: args.shape, configuration: args.configuration };
+    let mut opts = RunOptions { gates, ..RunOptions::default() };
+    if args.fine_tune == FineTune::Designed {
+        opts.executor.fine_tune_mode = drape_runtime::FineTuneMode::Designed;
     }
-    exit
+    let result = match drape_runtime::run::run_live(
+        &mut robot,
+        lib,
+        &target.robot,
+        &target.workcell,
+        (ShapeEvidence::declared(args.shape), ConfigurationEvidence::declared(id)),
+        &opts,
+        trace,
+    ) {
+        Ok(r) => r,
+        Err(e) => return usage(format, e),
+    };
+    print_result(&result, lib, load, origin, path, format)
+}
+
+/// `drape run --backend ros` in a build without ROS.
+#[cfg(not(feature = "ros"))]
+#[allow(clippy::too_many_arguments)]
+fn run_ros(
+    _: &RunArgs,
+    _: &Library,
+    _: &LoadReport,
+    _: &str,
+    _: &Target,
+    _: Gates,
+    _: TraceWriter,
+    _: &Path,
+    format: Format,
+) -> Exit {
+    usage(
+        format,
+        "`drape run --backend ros` needs a drape built with `--features ros` (scripts/setup.d/ros.sh installs ROS)",
+    )
 }
 
 fn dropped_line(d: &drape_sim::physics::Placement) -> String {
@@ -429,7 +532,11 @@ fn print_human(r: &RunResult, lib: &Library, load: &LoadReport, origin: &str, pa
     let rep = &r.report;
     let or = |o: &Option<String>| o.clone().unwrap_or_else(|| "-".into());
     println!("drape run on the {} backend", rep.backend);
-    let source = if rep.perception == "oracle" { Source::Oracle } else { Source::Models };
+    let source = match rep.perception.as_str() {
+        "oracle" => Source::Oracle,
+        "operator" => Source::Operator,
+        _ => Source::Models,
+    };
     let tag = format!("[{}]", source.name());
     println!("  perception     {}", source.label());
     println!("  scene          {}", r.scene);
@@ -469,8 +576,12 @@ fn print_human(r: &RunResult, lib: &Library, load: &LoadReport, origin: &str, pa
     } else {
         " (the run stopped: the garment is still held)"
     };
-    println!("  coverage       {} before, {} after{held}", pct(rep.coverage_before), pct(rep.coverage_after));
-    println!("  duration       {:.1} s robot time ({:.1} s wall, simulation included)", rep.duration_s, r.wall_s);
+    if rep.backend == "sim" {
+        println!("  coverage       {} before, {} after{held}", pct(rep.coverage_before), pct(rep.coverage_after));
+        println!("  duration       {:.1} s robot time ({:.1} s wall, simulation included)", rep.duration_s, r.wall_s);
+    } else {
+        println!("  duration       {:.1} s robot time ({:.1} s wall)", rep.duration_s, r.wall_s);
+    }
     println!("  trace          {}", path.display());
     if source == Source::Oracle {
         println!(

@@ -4,7 +4,7 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use super::support::{code, drape, repo, text};
+use super::support::{code, drape, repo, stderr, text};
 
 #[test]
 fn the_simulated_default_prints_the_issue_object_and_leaves_a_trace() {
@@ -212,4 +212,39 @@ fn the_csv_backend_writes_what_drape_export_csv_writes_for_the_same_plan() {
     assert_eq!(std::fs::read_to_string(&ran).unwrap(), std::fs::read_to_string(&exported).unwrap());
     let show = text(&drape(&["trace", "show", trace.to_str().unwrap()]));
     assert!(show.contains("grasps are not verified") && show.contains("designed point"), "{show}");
+}
+
+/// `drape run --backend ros`: the operator says what hangs; the oracle and the simulator's garment
+/// options do not apply; without a master the run is aborted with nothing moved (exit 3) and says
+/// what to start. Against a robot: `runtime/tests/ros_e2e.rs` (`run_live` on the fake Baxter).
+#[cfg(feature = "ros")]
+#[test]
+fn run_on_the_robot_takes_a_declaration_and_needs_a_master() {
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_drape"))
+        .args(["--format", "json", "run", "--backend", "ros", "--perception", "operator"])
+        .args(["--shape", "towel", "--configuration", "3"])
+        .env("ROS_MASTER_URI", format!("http://127.0.0.1:{port}"))
+        .env("ROS_HOSTNAME", "localhost")
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(3), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let message = v["error"]["message"].as_str().unwrap();
+    assert!(message.contains("cannot reach the ROS master") && message.contains("nothing moved"), "{message}");
+
+    let oracle = drape(&["run", "--backend", "ros", "--shape", "towel"]);
+    assert_eq!(oracle.status.code(), Some(2));
+    assert!(stderr(&oracle).contains("--perception operator"), "{}", stderr(&oracle));
+    let declared_on_sim = drape(&["run", "--perception", "operator"]);
+    assert_eq!(declared_on_sim.status.code(), Some(2));
+    assert!(stderr(&declared_on_sim).contains("is for `--backend ros`"), "{}", stderr(&declared_on_sim));
+}
+
+#[cfg(not(feature = "ros"))]
+#[test]
+fn run_on_the_robot_needs_the_ros_build() {
+    let o = drape(&["run", "--backend", "ros", "--perception", "operator", "--shape", "towel"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--features ros"), "{}", stderr(&o));
 }
