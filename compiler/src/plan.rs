@@ -38,6 +38,7 @@
 use std::path::{Path, PathBuf};
 
 use drape_core::{Arm, Pose, StrategyId};
+use drape_robot::Joints;
 use serde::{Deserialize, Serialize};
 
 /// The plan schema version this build writes and reads (2: [`Header::digest`]; 3: the zero
@@ -152,7 +153,7 @@ pub struct StartState {
     /// The arm holding the garment (the garment hangs from it in its known configuration).
     pub holding: Arm,
     /// Joint positions, radians.
-    pub joints: PerArm<[f64; 7]>,
+    pub joints: PerArm<Joints>,
     /// Gripper poses in `base`.
     pub poses: PerArm<Pose>,
 }
@@ -312,7 +313,7 @@ impl Waypoint {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ArmPoint {
     /// Joint positions, radians, in the description's joint order (s0 s1 e0 e1 w0 w1 w2).
-    pub joints: [f64; 7],
+    pub joints: Joints,
     /// Gripper frame in `base`.
     pub pose: Pose,
 }
@@ -481,7 +482,7 @@ pub struct EnvelopeSample {
     /// For each waypoint of the slot's tagged trajectories, in plan order, the solved joints of
     /// the slot's arm with the correction applied: the waypoint's stored pose moved by it, its
     /// orientation kept (the target the runtime solves for).
-    pub joints: Vec<[f64; 7]>,
+    pub joints: Vec<Joints>,
 }
 
 impl FineTuneSlot {

@@ -42,8 +42,8 @@ use std::path::{Path, PathBuf};
 
 use drape_core::{Arm, StrategyId};
 use drape_grammar::diagnostics::Code;
-use drape_robot::Joints;
 use drape_robot::nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use drape_robot::{DOF, Joints};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -377,7 +377,7 @@ fn id_from_path(path: &Path) -> Option<StrategyId> {
 
 /// The first joint of `q` that is not finite or beyond its limit.
 fn joint_fault(chain: &drape_robot::Chain, q: &Joints) -> Option<PlanFault> {
-    (0..7).find_map(|i| {
+    (0..DOF).find_map(|i| {
         let name = &chain.joint_names()[i];
         let (lo, hi, v) = (chain.lower()[i], chain.upper()[i], q[i]);
         let f = if !v.is_finite() {
@@ -428,7 +428,7 @@ fn beyond_limits(what: &str) -> PlanFault {
 }
 
 fn max_delta(a: &Joints, b: &Joints) -> f64 {
-    (0..7).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max)
+    (0..DOF).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max)
 }
 
 fn lerp(a: &Joints, b: &Joints, u: f64) -> Joints {
@@ -971,7 +971,7 @@ impl<'a> Verifier<'a> {
             let Some(p) = first.arm(arm) else { continue };
             let d = max_delta(q.get(arm), &p.joints);
             if !(d <= CONTINUITY_TOLERANCE) {
-                let (j, _) = (0..7)
+                let (j, _) = (0..DOF)
                     .map(|k| (k, (q.get(arm)[k] - p.joints[k]).abs()))
                     .fold((0, -1.0), |m, x| if x.1 > m.1 { x } else { m });
                 let name = self.target.robot.arm(arm).joint_names()[j].clone();
@@ -1058,7 +1058,7 @@ impl<'a> Verifier<'a> {
                 let (Some(p0), Some(p1)) = (w[0].arm(arm), w[1].arm(arm)) else { continue };
                 let dt = w[1].time - w[0].time;
                 let dq: Joints = std::array::from_fn(|j| p1.joints[j] - p0.joints[j]);
-                for j in 0..7 {
+                for j in 0..DOF {
                     let limit = vel[j] * scale;
                     if !(dq[j].abs() <= slack(limit * dt)) {
                         let found = if dt > 0.0 { dq[j].abs() / dt } else { f64::INFINITY };
@@ -1090,7 +1090,7 @@ impl<'a> Verifier<'a> {
             }
             let n = segs.len();
             for (s, &(k, dq, dt)) in segs.iter().enumerate() {
-                for j in 0..7 {
+                for j in 0..DOF {
                     let d = dq[j].abs();
                     // From rest (the first segment), to rest (the last), or rest to rest (every
                     // segment of a joint-space motion): |dq| <= a dt^2 / 2, resp. / 4.

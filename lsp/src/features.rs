@@ -486,7 +486,8 @@ fn step_hover(path: &Path, doc: &Document, analysis: &Analysis, target: Option<&
         }
         plans_described += 1;
         // Each arm's joints at the end of the statement: its last waypoint up to there.
-        let mut joints: [Option<[f64; 7]>; 2] = [Some(plan.start.joints.left), Some(plan.start.joints.right)];
+        let mut joints: [Option<drape_robot::Joints>; 2] =
+            [Some(plan.start.joints.left), Some(plan.start.joints.right)];
         for a in plan.steps.iter().take_while(|st| st.index <= last.index).flat_map(|st| &st.actions) {
             if let plan::Action::Move(t) = a {
                 for w in &t.points {
@@ -513,7 +514,7 @@ fn step_hover(path: &Path, doc: &Document, analysis: &Analysis, target: Option<&
             let _ = write!(s, "- {} joints ({}) rad", if k == 0 { "left" } else { "right" }, qs.join(", "));
             if let Some(t) = target {
                 let chain = t.robot.arm(arm);
-                let (margin, j) = (0..7)
+                let (margin, j) = (0..drape_robot::DOF)
                     .map(|i| ((q[i] - chain.lower()[i]).min(chain.upper()[i] - q[i]), i))
                     .fold((f64::INFINITY, 0), |m, x| if x.0 < m.0 { x } else { m });
                 let name = chain.joint_names().get(j).cloned().unwrap_or_default();

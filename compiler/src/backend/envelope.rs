@@ -13,7 +13,7 @@ use std::time::Instant;
 use drape_core::Arm;
 use drape_grammar::diagnostics::Code;
 use drape_robot::nalgebra::Vector3;
-use drape_robot::{IkOptions, IkTarget, Joints};
+use drape_robot::{DOF, IkOptions, IkTarget, Joints};
 
 use super::{Lowerer, Pending, fmt_cm, lerp_q};
 use crate::ir;
@@ -238,7 +238,7 @@ impl Lowerer<'_> {
                 }
                 // The free-space motion into the shifted pre-grasp.
                 if k == 1 {
-                    let d = (0..7).map(|i| (q[i] - first.1[i]).abs()).fold(0.0, f64::max);
+                    let d = (0..DOF).map(|i| (q[i] - first.1[i]).abs()).fold(0.0, f64::max);
                     let n = (d / self.opts.envelope_motion_step).ceil() as usize;
                     for s in 1..n {
                         let mid = pair(lerp_q(&first.1, &q, s as f64 / n as f64));
@@ -299,7 +299,7 @@ impl Lowerer<'_> {
         for (c, qf) in &p.finals {
             let mut a = *base;
             *a.get_mut(p.arm) = *qf;
-            let d = (0..7)
+            let d = (0..DOF)
                 .map(|i| (a.left[i] - next.left[i]).abs().max((a.right[i] - next.right[i]).abs()))
                 .fold(0.0, f64::max);
             let n = ((d / self.opts.envelope_motion_step).ceil() as usize).max(1);

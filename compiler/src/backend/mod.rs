@@ -31,7 +31,7 @@ use std::time::Instant;
 use drape_core::{Arm, Pose};
 use drape_grammar::diagnostics::{Code, Diagnostic};
 use drape_robot::nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
-use drape_robot::{IkFailure, IkOptions, IkSolution, IkTarget, Joints};
+use drape_robot::{DOF, IkFailure, IkOptions, IkSolution, IkTarget, Joints};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -273,7 +273,7 @@ fn lerp3(a: Vec3, b: Vec3, u: f64) -> Vec3 {
 }
 
 fn max_delta(a: &Joints, b: &Joints) -> (f64, usize) {
-    (0..7).map(|i| ((b[i] - a[i]).abs(), i)).fold((0.0, 0), |m, x| if x.0 > m.0 { x } else { m })
+    (0..DOF).map(|i| ((b[i] - a[i]).abs(), i)).fold((0.0, 0), |m, x| if x.0 > m.0 { x } else { m })
 }
 
 pub(crate) fn fmt_cm(v: Vec3) -> String {
