@@ -101,6 +101,18 @@ fn a_compiled_plan_runs_end_to_end_through_the_ros_backend() {
         exec.robot_time,
         wall
     );
+    // The control loop's rate as the robot sees it: the median gap between joint commands
+    // within a motion (a figure to read, not a timing assertion).
+    let times: Vec<f64> = joint_commands(&received, Arm::Left).iter().map(|c| c.0).collect();
+    let mut gaps: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).filter(|g| *g < 0.1).collect();
+    gaps.sort_by(f64::total_cmp);
+    if let Some(median) = gaps.get(gaps.len() / 2) {
+        println!(
+            "command stream: {:.1} Hz median over {} left-arm commands (configured 100 Hz)",
+            1.0 / median,
+            times.len()
+        );
+    }
     // Every joint command the fake received lies between plan waypoints: the last command of
     // each arm is the plan's last target of that arm.
     for arm in Arm::BOTH {
