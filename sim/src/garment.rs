@@ -140,175 +140,20 @@ pub struct GarmentSpec {
 /// weight levels; the thesis does not publish its thresholds).
 pub const WEIGHT_THRESHOLDS: [f64; 2] = [0.2, 0.4];
 
-const fn fabric(surface_density: f64, bending_rigidity: f64, damping: f64, friction: f64) -> Fabric {
-    Fabric { surface_density, stretch_compliance: 0.0, bending_rigidity, damping, friction }
+/// The catalogue's data file, compiled in.
+pub const CATALOGUE_RON: &str = include_str!("../garments.ron");
+
+/// The parsed catalogue (parsed once; the file is part of the build, and its tests parse it).
+fn catalogue_data() -> &'static [GarmentSpec] {
+    static DATA: std::sync::OnceLock<Vec<GarmentSpec>> = std::sync::OnceLock::new();
+    DATA.get_or_init(|| ron::from_str(CATALOGUE_RON).expect("sim/garments.ron parses (tested)"))
 }
 
 impl GarmentSpec {
     /// The four instances of `shape`, as the thesis's 20 garments (ch. 4.3.2, 7.3.6): different sizes
-    /// and materials of one shape. Towels and t-shirts are cotton, shirts a light polymer weave,
-    /// sweaters a heavier, softer acrylic knit, jeans heavy, stiff denim.
+    /// and materials of one shape, from the data file `sim/garments.ron`.
     pub fn catalogue(shape: Shape) -> Vec<GarmentSpec> {
-        let spec = |instance: u8, name: &str, dimensions: Dimensions, fabric: Fabric, spacing: f64| GarmentSpec {
-            shape,
-            instance,
-            name: name.to_string(),
-            dimensions,
-            fabric,
-            spacing,
-            random_seed: None,
-        };
-        let top = |bw: f64, bl: f64, sl: f64, sw: f64, nw: f64, nf: f64| Dimensions::Top {
-            body_width: bw,
-            body_length: bl,
-            sleeve_length: sl,
-            sleeve_width: sw,
-            neck_width: nw,
-            neck_depth_front: nf,
-            neck_depth_back: 0.025,
-        };
-        let jeans =
-            |w: f64, l: f64, r: f64, leg: f64| Dimensions::Jeans { waist_width: w, length: l, rise: r, leg_width: leg };
-        match shape {
-            Shape::Towel => vec![
-                spec(
-                    1,
-                    "cotton terry hand towel",
-                    Dimensions::Towel { width: 0.40, length: 0.60 },
-                    fabric(0.42, 3.0e-5, 1.5, 0.6),
-                    0.03,
-                ),
-                spec(
-                    2,
-                    "flat-weave kitchen towel",
-                    Dimensions::Towel { width: 0.45, length: 0.70 },
-                    fabric(0.20, 1.2e-5, 1.5, 0.5),
-                    0.03,
-                ),
-                spec(
-                    3,
-                    "thick terry hand towel",
-                    Dimensions::Towel { width: 0.50, length: 0.80 },
-                    fabric(0.50, 4.0e-5, 1.5, 0.6),
-                    0.03,
-                ),
-                spec(
-                    4,
-                    "terry guest towel",
-                    Dimensions::Towel { width: 0.30, length: 0.50 },
-                    fabric(0.38, 2.5e-5, 1.5, 0.6),
-                    0.03,
-                ),
-            ],
-            Shape::Tshirt => vec![
-                spec(
-                    1,
-                    "cotton jersey t-shirt, size S",
-                    top(0.46, 0.66, 0.18, 0.18, 0.16, 0.08),
-                    fabric(0.16, 3.0e-6, 1.5, 0.5),
-                    0.035,
-                ),
-                spec(
-                    2,
-                    "cotton jersey t-shirt, size M",
-                    top(0.50, 0.70, 0.20, 0.19, 0.17, 0.09),
-                    fabric(0.17, 3.5e-6, 1.5, 0.5),
-                    0.035,
-                ),
-                spec(
-                    3,
-                    "cotton jersey t-shirt, size L",
-                    top(0.54, 0.74, 0.21, 0.21, 0.18, 0.09),
-                    fabric(0.19, 4.0e-6, 1.5, 0.5),
-                    0.035,
-                ),
-                spec(
-                    4,
-                    "heavy cotton t-shirt, size XL",
-                    top(0.58, 0.78, 0.23, 0.22, 0.19, 0.10),
-                    fabric(0.21, 6.0e-6, 1.5, 0.5),
-                    0.035,
-                ),
-            ],
-            Shape::Shirt => vec![
-                spec(
-                    1,
-                    "poplin shirt, size S",
-                    top(0.50, 0.72, 0.56, 0.22, 0.16, 0.06),
-                    fabric(0.15, 8.0e-6, 1.5, 0.4),
-                    0.04,
-                ),
-                spec(
-                    2,
-                    "poplin shirt, size M",
-                    top(0.54, 0.75, 0.58, 0.23, 0.17, 0.06),
-                    fabric(0.15, 8.0e-6, 1.5, 0.4),
-                    0.04,
-                ),
-                spec(
-                    3,
-                    "oxford shirt, size L",
-                    top(0.58, 0.78, 0.60, 0.24, 0.17, 0.07),
-                    fabric(0.17, 1.2e-5, 1.5, 0.45),
-                    0.04,
-                ),
-                spec(
-                    4,
-                    "twill shirt, size XL",
-                    top(0.62, 0.80, 0.62, 0.25, 0.18, 0.07),
-                    fabric(0.17, 1.5e-5, 1.5, 0.45),
-                    0.04,
-                ),
-            ],
-            Shape::Sweater => vec![
-                spec(
-                    1,
-                    "acrylic knit sweater, size S",
-                    top(0.50, 0.62, 0.50, 0.20, 0.18, 0.07),
-                    fabric(0.30, 6.0e-6, 1.5, 0.6),
-                    0.04,
-                ),
-                spec(
-                    2,
-                    "acrylic knit sweater, size M",
-                    top(0.54, 0.64, 0.52, 0.21, 0.18, 0.07),
-                    fabric(0.32, 6.0e-6, 1.5, 0.6),
-                    0.04,
-                ),
-                spec(
-                    3,
-                    "acrylic-nylon sweater, size L",
-                    top(0.56, 0.66, 0.54, 0.22, 0.19, 0.08),
-                    fabric(0.35, 8.0e-6, 1.5, 0.6),
-                    0.04,
-                ),
-                spec(
-                    4,
-                    "chunky knit sweater, size XL",
-                    top(0.60, 0.68, 0.56, 0.23, 0.20, 0.08),
-                    fabric(0.38, 5.0e-6, 1.5, 0.6),
-                    0.04,
-                ),
-            ],
-            Shape::Jeans => vec![
-                spec(
-                    1,
-                    "stretch denim jeans, W28",
-                    jeans(0.38, 0.96, 0.25, 0.17),
-                    fabric(0.50, 6.0e-5, 1.5, 0.6),
-                    0.04,
-                ),
-                spec(2, "denim jeans, W30", jeans(0.40, 1.00, 0.26, 0.18), fabric(0.55, 1.0e-4, 1.5, 0.6), 0.04),
-                spec(3, "denim jeans, W32", jeans(0.42, 1.04, 0.27, 0.19), fabric(0.60, 1.2e-4, 1.5, 0.6), 0.04),
-                spec(
-                    4,
-                    "heavy raw denim jeans, W34",
-                    jeans(0.44, 1.06, 0.28, 0.20),
-                    fabric(0.62, 1.6e-4, 1.5, 0.6),
-                    0.04,
-                ),
-            ],
-        }
+        catalogue_data().iter().filter(|g| g.shape == shape).cloned().collect()
     }
 
     /// Instance `instance` (1..=4) of `shape`.
@@ -925,11 +770,13 @@ mod tests {
 
     #[test]
     fn every_catalogue_garment_meshes() {
+        assert_eq!(catalogue_data().len(), 20, "sim/garments.ron: four garments of each shape");
         for shape in Shape::ALL {
             let cat = GarmentSpec::catalogue(shape);
             assert_eq!(cat.len(), 4);
             for (k, spec) in cat.iter().enumerate() {
                 assert_eq!(spec.instance as usize, k + 1);
+                assert_eq!(spec.random_seed, None, "{}", spec.id());
                 let g = spec.build().unwrap_or_else(|e| panic!("{}: {e}", spec.id()));
                 assert!(g.vertex_count() > 100 && g.vertex_count() < 2500, "{} has {}", spec.id(), g.vertex_count());
                 let [w, h] = g.flat_size();
