@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use drape_core::StrategyId;
+use drape_core::{Arm, StrategyId};
 use drape_robot::{Robot, Workcell};
 use drape_sim::scene::SceneOptions;
 use serde::{Deserialize, Serialize};
@@ -35,6 +35,10 @@ pub struct RunOptions {
     /// plan's start, every step, the end.
     #[serde(default)]
     pub frames: bool,
+    /// [`run_live`]: perceive and bind, read the robot's state, say what would run and whether the
+    /// robot is ready for it, and send nothing (outcome `dry-run`).
+    #[serde(default)]
+    pub dry_run: bool,
 }
 
 impl Default for RunOptions {
@@ -46,6 +50,7 @@ impl Default for RunOptions {
             start_settle: 1.0,
             end_settle: 2.0,
             frames: false,
+            dry_run: false,
         }
     }
 }
@@ -66,7 +71,8 @@ pub struct RunReport {
     pub garment: Option<String>,
     /// The plan run, e.g. `towel/3`.
     pub plan: Option<String>,
-    /// `completed`, `refused` (nothing moved) or `aborted` (stopped, robot holding).
+    /// `completed`, `refused` (nothing moved), `aborted` (stopped, robot holding) or `dry-run`
+    /// (bound, nothing sent).
     pub outcome: String,
     /// Coverage of the crumpled garment before the run (simulator only), 0..=1.
     pub coverage_before: Option<f64>,
@@ -415,6 +421,48 @@ pub fn run_live(
     result.report.configuration = Some(binding.strategy.configuration.get());
     result.report.plan = Some(binding.strategy.to_string());
     let plan = library.get(binding.strategy).expect("bind only returns strategies of the library");
+    if opts.dry_run {
+        // Reading the state sends nothing; what the executor would refuse at the start is said
+        // now, so the operator can fix it before the real run.
+        let readiness = match backend.state() {
+            Ok(state) => {
+                let mut problems = Vec::new();
+                for arm in Arm::BOTH {
+                    let e = (0..drape_robot::DOF)
+                        .map(|i| (state.joints.get(arm)[i] - plan.start.joints.get(arm)[i]).abs())
+                        .fold(0.0, f64::max);
+                    if e > opts.executor.start_tolerance {
+                        problems.push(format!(
+                            "the {arm} arm is {e:.3} rad from the plan's start (limit {:.3}): move it there first",
+                            opts.executor.start_tolerance
+                        ));
+                    }
+                }
+                let holding = plan.start.holding;
+                if backend.verifies_grasps() && !state.grippers.get(holding).gripping {
+                    problems.push(format!(
+                        "the plan starts with the {holding} gripper holding the garment; it holds nothing"
+                    ));
+                }
+                problems
+            }
+            Err(e) => vec![format!("cannot read the robot's state: {e}")],
+        };
+        let ready = if readiness.is_empty() { "the robot is ready for it".to_string() } else { readiness.join("; ") };
+        let message = format!(
+            "dry run: would execute {} ({} steps, {:.1} s planned); {ready}; nothing was sent",
+            binding.strategy,
+            plan.steps.len(),
+            plan.header.duration
+        );
+        trace.write(Record::Note { step: None, message: message.clone() })?;
+        trace.write(outcome("dry-run", Some(message.clone()), None, Some(binding.strategy), None, None))?;
+        result.report.outcome = "dry-run".into();
+        result.reason = Some(message);
+        result.steps = (0, plan.steps.len());
+        result.wall_s = started.elapsed().as_secs_f64();
+        return Ok(result);
+    }
     let execution = Executor::new(plan, robot, workcell, opts.executor).run(backend, &mut trace);
     let (name, reason, step) = match &execution.outcome {
         Outcome::Completed => ("completed", None, None),

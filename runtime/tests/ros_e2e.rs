@@ -226,6 +226,23 @@ fn a_declared_garment_runs_its_plan_through_the_live_pipeline() {
     opts.executor.fine_tune_mode = FineTuneMode::Designed;
     let dir = tempfile::tempdir().unwrap();
 
+    // A dry run first: bound, the robot ready for it, nothing sent.
+    let dry = run_live(
+        &mut baxter,
+        &library,
+        &target.robot,
+        &target.workcell,
+        (ShapeEvidence::declared(Shape::Towel), ConfigurationEvidence::declared(id)),
+        &RunOptions { dry_run: true, ..opts },
+        TraceWriter::create(&dir.path().join("dry.jsonl")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(dry.report.outcome, "dry-run");
+    let said = dry.reason.clone().unwrap_or_default();
+    assert!(said.contains("would execute towel/3") && said.contains("the robot is ready for it"), "{said}");
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    assert!(joint_commands(&fake.received(), Arm::Left).is_empty(), "a dry run sent joint commands");
+
     let result = run_live(
         &mut baxter,
         &library,
@@ -266,4 +283,18 @@ fn a_declared_garment_runs_its_plan_through_the_live_pipeline() {
     assert!(refused.reason.as_deref().is_some_and(|r| r.contains("jeans/9")), "{:?}", refused.reason);
     std::thread::sleep(std::time::Duration::from_millis(200));
     assert_eq!(joint_commands(&fake.received(), Arm::Left).len(), sent, "a refused run sent commands");
+
+    // After the plan the arms are at its end, not its start: a dry run says what to fix.
+    let again = run_live(
+        &mut baxter,
+        &library,
+        &target.robot,
+        &target.workcell,
+        (ShapeEvidence::declared(Shape::Towel), ConfigurationEvidence::declared(id)),
+        &RunOptions { dry_run: true, ..opts },
+        TraceWriter::create(&dir.path().join("again.jsonl")).unwrap(),
+    )
+    .unwrap();
+    let said = again.reason.unwrap_or_default();
+    assert!(said.contains("rad from the plan's start") && said.contains("holds nothing"), "{said}");
 }

@@ -100,6 +100,10 @@ pub struct RunArgs {
     /// slot's verified centre; for diagnosing strategies).
     #[arg(long, value_enum, default_value_t = FineTune::Measure)]
     fine_tune: FineTune,
+    /// `--backend ros`: bind the plan, read the robot's state, print the plan and whether the robot
+    /// is ready for it (at the plan's start, holding the garment), and send nothing.
+    #[arg(long)]
+    dry_run: bool,
     /// `--backend ros`: the ROS backend's settings (RON, every field optional: topics, rates,
     /// timeouts); Baxter's topic names by default.
     #[arg(long, value_name = "FILE")]
@@ -251,6 +255,7 @@ pub(crate) fn sim_run(
         no_shape_restriction: false,
         fine_tune: FineTune::Measure,
         ros_config: None,
+        dry_run: false,
         out: None,
         frames,
     };
@@ -319,6 +324,9 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
         }
         (Backend::Sim | Backend::Csv, Perception::Operator) => {
             return usage(format, "--perception operator is for `--backend ros`; the simulator knows what it hangs");
+        }
+        (Backend::Sim | Backend::Csv, _) if args.dry_run => {
+            return usage(format, "--dry-run is for `--backend ros`: on the simulator nothing real moves anyway");
         }
         _ => {}
     }
@@ -448,7 +456,7 @@ fn print_result(
         },
         _ => print_human(result, lib, load, origin, path),
     }
-    if result.report.outcome == "completed" { Exit::Ok } else { Exit::Abort }
+    if matches!(result.report.outcome.as_str(), "completed" | "dry-run") { Exit::Ok } else { Exit::Abort }
 }
 
 /// `drape run --backend ros`: the declared garment's plan on the robot at `ROS_MASTER_URI`.
@@ -480,7 +488,7 @@ fn run_ros(
         Err(e) => return super::fail(format, Exit::Abort, None, None, format!("{e}; nothing moved")),
     };
     let id = drape_core::StrategyId { shape: args.shape, configuration: args.configuration };
-    let mut opts = RunOptions { gates, ..RunOptions::default() };
+    let mut opts = RunOptions { gates, dry_run: args.dry_run, ..RunOptions::default() };
     if args.fine_tune == FineTune::Designed {
         opts.executor.fine_tune_mode = drape_runtime::FineTuneMode::Designed;
     }
@@ -556,6 +564,13 @@ fn print_human(r: &RunResult, lib: &Library, load: &LoadReport, origin: &str, pa
             p.header.duration
         ),
         None => println!("  plan           -"),
+    }
+    if rep.outcome == "dry-run"
+        && let Some(p) = plan
+    {
+        for step in &p.steps {
+            println!("    {:>2}  {:5.1} s  line {:<4} {}", step.index, step.duration, step.span.line, step.label);
+        }
     }
     for c in &r.corrections {
         println!("  fine-tune      correction ({:+.3}, {:+.3}, {:+.3}) m", c[0], c[1], c[2]);

@@ -239,6 +239,9 @@ fn run_on_the_robot_takes_a_declaration_and_needs_a_master() {
     let declared_on_sim = drape(&["run", "--perception", "operator"]);
     assert_eq!(declared_on_sim.status.code(), Some(2));
     assert!(stderr(&declared_on_sim).contains("is for `--backend ros`"), "{}", stderr(&declared_on_sim));
+    let dry_on_sim = drape(&["run", "--dry-run"]);
+    assert_eq!(dry_on_sim.status.code(), Some(2));
+    assert!(stderr(&dry_on_sim).contains("--dry-run is for `--backend ros`"), "{}", stderr(&dry_on_sim));
 }
 
 #[cfg(not(feature = "ros"))]
