@@ -225,34 +225,26 @@ fn a_declared_garment_runs_its_plan_through_the_live_pipeline() {
     let mut opts = RunOptions::default();
     opts.executor.fine_tune_mode = FineTuneMode::Designed;
     let dir = tempfile::tempdir().unwrap();
+    // One run of the live pipeline on the fake, its trace in `name`.
+    let live = |baxter: &mut drape_runtime::ros::RosBackend,
+                library: &drape_runtime::Library,
+                declared: StrategyId,
+                opts: &RunOptions,
+                name: &str| {
+        let evidence = (ShapeEvidence::declared(declared.shape), ConfigurationEvidence::declared(declared));
+        let trace = TraceWriter::create(&dir.path().join(name)).unwrap();
+        run_live(baxter, library, &target.robot, &target.workcell, evidence, opts, trace).unwrap()
+    };
 
     // A dry run first: bound, the robot ready for it, nothing sent.
-    let dry = run_live(
-        &mut baxter,
-        &library,
-        &target.robot,
-        &target.workcell,
-        (ShapeEvidence::declared(Shape::Towel), ConfigurationEvidence::declared(id)),
-        &RunOptions { dry_run: true, ..opts },
-        TraceWriter::create(&dir.path().join("dry.jsonl")).unwrap(),
-    )
-    .unwrap();
+    let dry = live(&mut baxter, &library, id, &RunOptions { dry_run: true, ..opts }, "dry.jsonl");
     assert_eq!(dry.report.outcome, "dry-run");
     let said = dry.reason.clone().unwrap_or_default();
     assert!(said.contains("would execute towel/3") && said.contains("the robot is ready for it"), "{said}");
     std::thread::sleep(std::time::Duration::from_millis(200));
     assert!(joint_commands(&fake.received(), Arm::Left).is_empty(), "a dry run sent joint commands");
 
-    let result = run_live(
-        &mut baxter,
-        &library,
-        &target.robot,
-        &target.workcell,
-        (ShapeEvidence::declared(Shape::Towel), ConfigurationEvidence::declared(id)),
-        &opts,
-        TraceWriter::create(&dir.path().join("live.jsonl")).unwrap(),
-    )
-    .unwrap();
+    let result = live(&mut baxter, &library, id, &opts, "live.jsonl");
     assert_eq!(result.report.outcome, "completed", "{:?}", result.reason);
     assert_eq!((result.report.backend.as_str(), result.report.perception.as_str()), ("ros", "operator"));
     assert_eq!(result.report.plan.as_deref(), Some("towel/3"));
@@ -269,32 +261,14 @@ fn a_declared_garment_runs_its_plan_through_the_live_pipeline() {
     // A library without the declared pair: the run is refused, nothing is sent.
     let missing = StrategyId { shape: Shape::Jeans, configuration: Configuration::new(9).unwrap() };
     let gone = drape_runtime::Library::from_plans(Vec::new(), &target).0;
-    let refused = run_live(
-        &mut baxter,
-        &gone,
-        &target.robot,
-        &target.workcell,
-        (ShapeEvidence::declared(Shape::Jeans), ConfigurationEvidence::declared(missing)),
-        &opts,
-        TraceWriter::create(&dir.path().join("refused.jsonl")).unwrap(),
-    )
-    .unwrap();
+    let refused = live(&mut baxter, &gone, missing, &opts, "refused.jsonl");
     assert_eq!(refused.report.outcome, "refused");
     assert!(refused.reason.as_deref().is_some_and(|r| r.contains("jeans/9")), "{:?}", refused.reason);
     std::thread::sleep(std::time::Duration::from_millis(200));
     assert_eq!(joint_commands(&fake.received(), Arm::Left).len(), sent, "a refused run sent commands");
 
     // After the plan the arms are at its end, not its start: a dry run says what to fix.
-    let again = run_live(
-        &mut baxter,
-        &library,
-        &target.robot,
-        &target.workcell,
-        (ShapeEvidence::declared(Shape::Towel), ConfigurationEvidence::declared(id)),
-        &RunOptions { dry_run: true, ..opts },
-        TraceWriter::create(&dir.path().join("again.jsonl")).unwrap(),
-    )
-    .unwrap();
+    let again = live(&mut baxter, &library, id, &RunOptions { dry_run: true, ..opts }, "again.jsonl");
     let said = again.reason.unwrap_or_default();
     assert!(said.contains("rad from the plan's start") && said.contains("holds nothing"), "{said}");
 }
