@@ -453,8 +453,13 @@ impl RosBackend {
                 Err(e) => return self.hold_and(e),
             };
             // Disabled or e-stopped mid-motion: the motors are off, so nothing more is sent (a
-            // hold command would wait in the robot for a re-enable).
-            self.enabled()?;
+            // hold command would wait in the robot for a re-enable). A robot state gone stale
+            // while the joints still report: hold where the arms are.
+            match self.enabled() {
+                Ok(()) => {}
+                Err(e @ BackendError::NotEnabled(_)) => return Err(e),
+                Err(e) => return self.hold_and(e),
+            }
             let mut reached = t >= duration;
             for &arm in &arms {
                 let Some(target) = convert::sample(trajectory, arm, t) else { continue };
