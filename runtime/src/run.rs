@@ -113,6 +113,23 @@ pub struct RunResult {
     pub frames: Vec<drape_sim::frames::Frame>,
 }
 
+impl RunResult {
+    /// A run that has not been bound yet: nothing moved, no steps, no corrections.
+    fn before_binding(report: RunReport, scene: String) -> RunResult {
+        RunResult {
+            report,
+            reason: None,
+            scene,
+            steps: (0, 0),
+            corrections: Vec::new(),
+            wall_s: 0.0,
+            dropped: None,
+            worst_placement: None,
+            frames: Vec::new(),
+        }
+    }
+}
+
 /// Errors that stop a run before anything moved or a trace can be written.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
@@ -243,17 +260,7 @@ pub fn run_sim(
         duration_s: 0.0,
         trace: trace.path().to_path_buf(),
     };
-    let mut result = RunResult {
-        report: report.clone(),
-        reason: None,
-        scene: scene.to_string(),
-        steps: (0, 0),
-        corrections: Vec::new(),
-        wall_s: 0.0,
-        dropped: None,
-        worst_placement: None,
-        frames: Vec::new(),
-    };
+    let mut result = RunResult::before_binding(report.clone(), scene.to_string());
     let evidence = perceiver.shape(scene).and_then(|shape| {
         perceiver.configuration(scene, &prepared.world, workcell, &shape, &opts.gates).map(|c| (shape, c))
     });
@@ -381,30 +388,21 @@ pub fn run_live(
         perception: source.name().into(),
         scene: scene.clone(),
     })?;
-    let mut result = RunResult {
-        report: RunReport {
-            backend: backend.name().into(),
-            perception: source.name().into(),
-            shape: shape.shape.map(|s| s.to_string()),
-            configuration: None,
-            garment: None,
-            plan: None,
-            outcome: "refused".into(),
-            coverage_before: None,
-            coverage_after: None,
-            dropped: false,
-            duration_s: 0.0,
-            trace: trace.path().to_path_buf(),
-        },
-        reason: None,
-        scene,
-        steps: (0, 0),
-        corrections: Vec::new(),
-        wall_s: 0.0,
-        dropped: None,
-        worst_placement: None,
-        frames: Vec::new(),
+    let report = RunReport {
+        backend: backend.name().into(),
+        perception: source.name().into(),
+        shape: shape.shape.map(|s| s.to_string()),
+        configuration: None,
+        garment: None,
+        plan: None,
+        outcome: "refused".into(),
+        coverage_before: None,
+        coverage_after: None,
+        dropped: false,
+        duration_s: 0.0,
+        trace: trace.path().to_path_buf(),
     };
+    let mut result = RunResult::before_binding(report, scene);
     trace.write(Record::Shape(shape.clone()))?;
     trace.write(Record::Configuration(configuration.clone()))?;
     let binding = match bind(library, &shape, &configuration, &opts.gates) {
