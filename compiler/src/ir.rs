@@ -110,6 +110,44 @@ pub enum Orientation {
     },
 }
 
+impl Orientation {
+    /// The constraint a fraction `t` (0-1) of the way from `self` to `to`, for a gripper that turns
+    /// evenly along a line: fixed orientations by spherical interpolation, approach axes by
+    /// turning the axis (the rotation about it stays free); between kinds, the axes turn and the
+    /// rotation about them is free until `to` holds at the end. From or to `Free`, `to` holds
+    /// from the first step on.
+    pub fn towards(&self, to: &Orientation, t: f64) -> Orientation {
+        use drape_robot::nalgebra::{Quaternion, UnitQuaternion, Vector3};
+        let unit = |q: [f64; 4]| UnitQuaternion::from_quaternion(Quaternion::new(q[3], q[0], q[1], q[2]));
+        let axis_of = |o: &Orientation| match *o {
+            Orientation::Axis { axis } => Some(Vector3::from(axis)),
+            Orientation::Fixed { quaternion } => Some(unit(quaternion) * Vector3::z()),
+            Orientation::Free => None,
+        };
+        if t <= 0.0 {
+            return *self;
+        }
+        if t >= 1.0 || self == to {
+            return *to;
+        }
+        match (*self, *to) {
+            (Orientation::Fixed { quaternion: a }, Orientation::Fixed { quaternion: b }) => {
+                let q = unit(a).slerp(&unit(b), t);
+                let sign = if q.w < 0.0 { -1.0 } else { 1.0 };
+                Orientation::Fixed { quaternion: [q.i * sign, q.j * sign, q.k * sign, q.w * sign] }
+            }
+            _ => match (axis_of(self), axis_of(to)) {
+                (Some(a), Some(b)) => {
+                    let d = a * (1.0 - t) + b * t;
+                    // Opposite axes have no way between them: keep the start until the end.
+                    if d.norm() < 1e-6 { *self } else { Orientation::Axis { axis: d.normalize().into() } }
+                }
+                _ => *to,
+            },
+        }
+    }
+}
+
 /// An arm's pose and whether its gripper holds the garment.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ArmState {
@@ -307,6 +345,10 @@ pub struct Slide {
     pub speed: Option<f64>,
     /// Each gripper's path.
     pub paths: PerArm<SlidePath>,
+    /// Each gripper's orientation when the slide starts (kept over the table, phase 1).
+    pub start_orientation: PerArm<Orientation>,
+    /// What the grippers turn to while they go down onto the table (phase 2); `None` keeps them.
+    pub turn: Option<Orientation>,
 }
 
 /// One gripper's slide path.

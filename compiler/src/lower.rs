@@ -11,8 +11,8 @@ use drape_robot::Table;
 
 use crate::check::{Binding, Category, Db, DeclId};
 use crate::eval::{
-    self, Cx, Ev, Fail, Memo, PoseVal, TABLE_MEMBERS, Want, eval_direction, eval_pose, eval_position, eval_positive,
-    eval_tune_body, eval_vector, finish_tune, no_home, round3, warn_useless_max,
+    self, Cx, Ev, Fail, Memo, PoseVal, TABLE_MEMBERS, Want, eval_direction, eval_orientation, eval_pose, eval_position,
+    eval_positive, eval_tune_body, eval_vector, finish_tune, no_home, round3, warn_useless_max,
 };
 use crate::geometry::{add_scaled, dot, norm, sub};
 use crate::ir::{
@@ -549,6 +549,7 @@ impl<'a, 'l> Lowerer<'a, 'l> {
                 let end = self.handle(end, file, onto.span, report);
                 let mut advance = None;
                 let mut speed = Ok(None);
+                let mut turn = None;
                 for c in clauses {
                     match &c.node {
                         SlideClause::Advance(v) => {
@@ -558,6 +559,10 @@ impl<'a, 'l> Lowerer<'a, 'l> {
                             }
                         }
                         SlideClause::Speed(v) => speed = self.speed(cx, Some(v)),
+                        SlideClause::Orientation(o) => match eval_orientation(self.db, self.memo, cx, o) {
+                            Ok(o) => turn = Some(o),
+                            Err(_) => self.complete = false,
+                        },
                     }
                 }
                 let (Some(edge), Some(end), Ok(speed)) = (edge, end, speed) else {
@@ -589,7 +594,11 @@ impl<'a, 'l> Lowerer<'a, 'l> {
                 let paths = PerArm { left: path(l), right: path(r) };
                 sim.pos.left = Some(paths.left.end);
                 sim.pos.right = Some(paths.right.end);
-                let action = Action::Slide(Slide { edge, inward, advance, speed, paths });
+                let start_orientation = sim.orient;
+                if let Some(o) = turn {
+                    sim.orient = both(o);
+                }
+                let action = Action::Slide(Slide { edge, inward, advance, speed, paths, start_orientation, turn });
                 self.push_step(Some(action), file, s.span);
                 self.check_stretch(file, s.span, before);
             }

@@ -196,3 +196,67 @@ fn plans_respect_the_velocity_limits() {
         }
     }
 }
+
+/// A slide with an orientation turns the grippers evenly on the way down: tilted forward where
+/// it starts (where Baxter reaches further out that way), pointing down where it ends.
+#[test]
+fn a_turning_slide_turns_evenly_along_its_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = dir.path().join("lib");
+    std::fs::create_dir_all(lib.join("towel")).unwrap();
+    let workcell = std::fs::read_to_string(library().join("workcell.ron"))
+        .unwrap()
+        .replace("../robot/baxter.ron", &library().join("../robot/baxter.ron").display().to_string());
+    std::fs::write(lib.join("workcell.ron"), workcell).unwrap();
+    let strategy = "pose lift = (55 cm, 1 cm, 40 cm) pointing down
+home left = (75 cm, 60 cm, 5 cm) pointing down
+home right = (75 cm, -60 cm, 5 cm) pointing down
+
+strategy towel/3 {
+    start right holds at lift
+    grasp left at right + (0, 10 cm, -40 cm) pointing right
+    move left to (65 cm, 28 cm, 45 cm) pointing (3, 0, -4), right to (65 cm, -17 cm, 45 cm) pointing (3, 0, -4)
+    move both by (28 cm, 5 cm, -5 cm)
+    slide onto table.near_edge + (7 cm, 0, 3 cm) pointing down advance 61 cm
+    release both
+}
+";
+    std::fs::write(lib.join("towel/3.drape"), strategy).unwrap();
+    let target = Target::load(&lib.join("workcell.ron")).unwrap();
+    let c = compile(&[lib.clone()], &Options::default(), &target);
+    assert!(!c.report.has_errors(), "{:?}", c.report.diagnostics);
+    let plan = c.plans.first().expect("a plan");
+    let slide = plan.steps.iter().find(|s| s.kind == plan::StepKind::Slide).expect("a slide step");
+    let down_line: Vec<&plan::Trajectory> = slide
+        .actions
+        .iter()
+        .filter_map(|a| match a {
+            plan::Action::Move(t) => Some(t),
+            _ => None,
+        })
+        .collect();
+    let t = down_line.last().expect("the slide's second phase");
+    let tilt: f64 = Vector3::new(3.0, 0.0, -4.0).normalize().angle(&-Vector3::z());
+    for arm in Arm::BOTH {
+        let points: Vec<&plan::ArmPoint> = t.points.iter().filter_map(|p| p.arm(arm)).collect();
+        let first: Vector3<f64> = Vector3::from(points[0].pose.position);
+        let last: Vector3<f64> = Vector3::from(points.last().unwrap().pose.position);
+        let length = (last - first).norm();
+        assert!(length > 0.8, "{arm}: the line down is {length} m");
+        let mut previous: f64 = f64::INFINITY;
+        for p in &points {
+            let fk = target.robot.arm(arm).fk(&p.joints);
+            let angle: f64 = (fk.rotation * Vector3::z()).angle(&-Vector3::z());
+            let along: f64 = (Vector3::from(p.pose.position) - first).norm() / length;
+            assert!(
+                (angle - (1.0 - along) * tilt).abs() < 1f64.to_radians(),
+                "{arm} at {along:.2} of the line: {:.1} deg from down, not {:.1}",
+                angle.to_degrees(),
+                ((1.0 - along) * tilt).to_degrees()
+            );
+            assert!(angle <= previous + 1e-6, "{arm} turns back");
+            previous = angle;
+        }
+        assert!(previous < 0.1f64.to_radians(), "{arm} ends pointing down");
+    }
+}

@@ -74,6 +74,53 @@ fn a_clean_strategy_has_an_ir_in_si_and_base() {
 }
 
 #[test]
+fn a_slide_with_an_orientation_turns_the_grippers_on_the_way_down() {
+    let turning = "    slide onto table.near_edge + (6 cm, 0, 2 cm) pointing down at 10 cm/s\n    release both\n";
+    let r = strategy(&format!("    start right holds at lift\n{TWO}{turning}"));
+    assert!(!r.has_errors(), "{:?}", r.diagnostics);
+    let s = &r.strategies[0];
+    let Action::Slide(sl) = &s.steps[2].action else { panic!() };
+    let side = Orientation::Axis { axis: [0.0, -1.0, 0.0] };
+    assert_eq!(sl.start_orientation.left, side, "what the grippers had before the slide");
+    let down = Orientation::Axis { axis: [0.0, 0.0, -1.0] };
+    assert_eq!(sl.turn, Some(down));
+    assert_eq!(s.steps[2].after.left.pose.orientation, down, "kept after the slide");
+    assert_eq!(s.steps[2].after.right.pose.orientation, down);
+    // Halfway down, the approach axis is halfway between.
+    let Orientation::Axis { axis } = side.towards(&down, 0.5) else { panic!() };
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    assert!(close(axis, [0.0, -h, -h]), "{axis:?}");
+    // Without one, the slide keeps them.
+    let r = strategy(&format!("    start right holds at lift\n{TWO}{LAY}"));
+    let Action::Slide(sl) = &r.strategies[0].steps[2].action else { panic!() };
+    assert_eq!(sl.turn, None);
+    assert_eq!(r.strategies[0].steps[2].after.left.pose.orientation, side);
+    // Twice is one clause too many.
+    let twice = "    slide onto table.near_edge + (6 cm, 0, 2 cm) pointing down pointing up\n    release both\n";
+    let r = strategy(&format!("    start right holds at lift\n{TWO}{twice}"));
+    assert!(r.has_errors());
+}
+
+#[test]
+fn fixed_orientations_turn_by_the_shortest_rotation() {
+    // Pointing down (yaw 0) to pointing down turned 90 degrees about z: halfway is 45 degrees.
+    let a = Orientation::Fixed { quaternion: [1.0, 0.0, 0.0, 0.0] };
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    let b = Orientation::Fixed { quaternion: [h, h, 0.0, 0.0] };
+    let Orientation::Fixed { quaternion: q } = a.towards(&b, 0.5) else { panic!() };
+    let c = (std::f64::consts::PI / 8.0).cos();
+    let s8 = (std::f64::consts::PI / 8.0).sin();
+    assert!(q.iter().zip([c, s8, 0.0, 0.0]).all(|(x, y)| (x - y).abs() < 1e-9), "{q:?}");
+    assert_eq!(a.towards(&b, 0.0), a);
+    assert_eq!(a.towards(&b, 1.0), b);
+    // From an axis to a fixed orientation: the axis turns, the fixed one holds at the end.
+    let side = Orientation::Axis { axis: [0.0, -1.0, 0.0] };
+    assert!(matches!(side.towards(&a, 0.5), Orientation::Axis { .. }));
+    assert_eq!(side.towards(&a, 1.0), a);
+    assert_eq!(Orientation::Free.towards(&side, 0.1), side);
+}
+
+#[test]
 fn units_frames_and_clauses() {
     let body = format!(
         "    start right holds at (0.5 m, -20 mm, 400 mm) in base, left at (0, 30 cm, 10 cm) in table pointing down yaw 90 deg

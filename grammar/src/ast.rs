@@ -371,6 +371,9 @@ pub enum SlideClause {
     Advance(Node<Scalar>),
     /// `at SPEED`.
     Speed(Node<Scalar>),
+    /// `pointing D` (or any orientation): what the grippers turn to while they go down onto the
+    /// table, evenly along the way.
+    Orientation(Node<Orientation>),
 }
 
 impl SlideClause {
@@ -379,6 +382,7 @@ impl SlideClause {
         match self {
             SlideClause::Advance(_) => "advance",
             SlideClause::Speed(_) => "at",
+            SlideClause::Orientation(_) => "orientation",
         }
     }
 }

@@ -332,6 +332,7 @@ fn stmt_parts(s: &Stmt, span: Span) -> Vec<(String, Span)> {
                 let t = match &c.node {
                     SlideClause::Advance(v) => format!("advance {}", scalar(v)),
                     SlideClause::Speed(v) => format!("at {}", scalar(v)),
+                    SlideClause::Orientation(o) => orientation(&o.node),
                 };
                 (t, c.span)
             }));

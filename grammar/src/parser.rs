@@ -725,6 +725,7 @@ fn stmt(p: Pair<Rule>) -> Res<Node<Stmt>> {
                     Rule::speed => {
                         clauses.push(Node::new(SlideClause::Speed(wrapped_scalar(Inner::of(q).expect()?)?), qspan))
                     }
+                    Rule::orientation => clauses.push(Node::new(SlideClause::Orientation(orientation(q)?), qspan)),
                     _ => return Err(internal(qspan)),
                 }
             }

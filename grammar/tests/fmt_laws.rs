@@ -289,9 +289,10 @@ fn stmt() -> impl Strategy<Value = Stmt> {
             prop::collection::vec(
                 prop_oneof![
                     scalar().prop_map(|s| SlideClause::Advance(n(s))),
-                    scalar().prop_map(|s| SlideClause::Speed(n(s)))
+                    scalar().prop_map(|s| SlideClause::Speed(n(s))),
+                    orientation().prop_map(|o| SlideClause::Orientation(n(o)))
                 ],
-                0..3
+                0..4
             )
         )
             .prop_map(|(over, onto, c)| Stmt::Slide {

@@ -283,6 +283,7 @@ impl Walker {
                 for c in clauses {
                     match &c.node {
                         ast::SlideClause::Advance(s) | ast::SlideClause::Speed(s) => self.scalar(s),
+                        ast::SlideClause::Orientation(o) => self.orientation(&o.node),
                     }
                 }
             }

@@ -709,7 +709,7 @@ impl<'a> Lowerer<'a> {
     /// adaptively; returns the trajectory.
     fn line(
         &mut self,
-        arms: &[(Arm, Vec3, Vec3, ir::Orientation)],
+        arms: &[(Arm, Vec3, Vec3, ir::Orientation, ir::Orientation)],
         speed: Option<f64>,
         slot: Option<usize>,
         what: &str,
@@ -720,9 +720,9 @@ impl<'a> Lowerer<'a> {
         let mut accepted: Vec<(f64, PerArm<Joints>)> = vec![(0.0, self.q)];
         let solve_at = |me: &mut Self, t: f64, seed: &PerArm<Joints>| -> PerArm<Joints> {
             let mut q = *seed;
-            for (arm, from, to, o) in arms {
+            for (arm, from, to, o0, o1) in arms {
                 let p = lerp3(*from, *to, t);
-                let target = ik_target(p, o);
+                let target = ik_target(p, &o0.towards(o1, t));
                 let s = *seed.get(*arm);
                 let solved = match me.ik(*arm, &target, &s, 0) {
                     Ok(sol) => sol.joints,
@@ -769,7 +769,7 @@ impl<'a> Lowerer<'a> {
         while let Some((t0, q0, t1, q1, depth)) = stack.pop() {
             let seg = length * (t1 - t0);
             let mut dev = 0.0f64;
-            for (arm, from, to, _) in arms {
+            for (arm, from, to, _, _) in arms {
                 let mid = lerp_q(q0.get(*arm), q1.get(*arm), 0.5);
                 let p = self.tool_point(*arm, &mid);
                 dev = dev.max((p - Vector3::from(lerp3(*from, *to, (t0 + t1) / 2.0))).norm());
@@ -782,7 +782,7 @@ impl<'a> Lowerer<'a> {
                 stack.push((t0, q0, tm, qm, depth + 1));
                 continue;
             }
-            for (arm, _, _, _) in arms {
+            for (arm, _, _, _, _) in arms {
                 let (jump, j) = max_delta(q0.get(*arm), q1.get(*arm));
                 if jump > self.opts.flip_threshold && !self.line_broken {
                     let name = self.chain(*arm).joint_names()[j].clone();
@@ -804,8 +804,9 @@ impl<'a> Lowerer<'a> {
         let mut knots = vec![start];
         for (t, q) in accepted.iter().skip(1) {
             let mut k = Knot { q: *q, pose: PerArm { left: None, right: None } };
-            for (arm, from, to, o) in arms {
-                *k.pose.get_mut(*arm) = Some(self.designed_pose(*arm, lerp3(*from, *to, *t), o, q.get(*arm)));
+            for (arm, from, to, o0, o1) in arms {
+                let o = o0.towards(o1, *t);
+                *k.pose.get_mut(*arm) = Some(self.designed_pose(*arm, lerp3(*from, *to, *t), &o, q.get(*arm)));
             }
             knots.push(k);
         }
@@ -935,7 +936,8 @@ impl<'a> Lowerer<'a> {
                     .iter()
                     .map(|a| {
                         let m = st.motion.get(*a);
-                        (*a, m.start, m.end, step_orientation(step, *a))
+                        let o = step_orientation(step, *a);
+                        (*a, m.start, m.end, o, o)
                     })
                     .collect();
                 let mut actions = Vec::new();
@@ -951,11 +953,17 @@ impl<'a> Lowerer<'a> {
                 (plan::StepKind::Stretch, actions)
             }
             ir::Action::Slide(sl) => {
-                let o = |a: Arm| step_orientation(step, a);
-                let phase1: Vec<_> =
-                    Arm::BOTH.iter().map(|a| (*a, sl.paths.get(*a).start, sl.paths.get(*a).over, o(*a))).collect();
-                let phase2: Vec<_> =
-                    Arm::BOTH.iter().map(|a| (*a, sl.paths.get(*a).over, sl.paths.get(*a).end, o(*a))).collect();
+                // Over the table the grippers keep their orientation; going down they turn to the
+                // slide's own, if it has one (`step.after`).
+                let o0 = |a: Arm| *sl.start_orientation.get(a);
+                let phase1: Vec<_> = Arm::BOTH
+                    .iter()
+                    .map(|a| (*a, sl.paths.get(*a).start, sl.paths.get(*a).over, o0(*a), o0(*a)))
+                    .collect();
+                let phase2: Vec<_> = Arm::BOTH
+                    .iter()
+                    .map(|a| (*a, sl.paths.get(*a).over, sl.paths.get(*a).end, o0(*a), step_orientation(step, *a)))
+                    .collect();
                 let t1 = self.line(&phase1, sl.speed, None, "slide over the table");
                 let t2 = self.line(&phase2, sl.speed, None, "slide down onto the table");
                 self.check_slide(&[&t1, &t2]);
@@ -1019,12 +1027,12 @@ impl<'a> Lowerer<'a> {
         let mut trajs = vec![self.joint_move(&[(g.arm, vec![first])], None, slot, what)];
         let mut names = vec![if g.approach.is_some() { "pre-grasp" } else { "grasp" }];
         if let Some(a) = &g.approach {
-            trajs.push(self.line(&[(g.arm, a.pre_grasp, g.target.position, o)], None, slot, "approach"));
+            trajs.push(self.line(&[(g.arm, a.pre_grasp, g.target.position, o, o)], None, slot, "approach"));
             names.push("approach");
         }
         let close_at = trajs.len();
         if let Some(r) = &g.retreat {
-            trajs.push(self.line(&[(g.arm, g.target.position, r.end, o)], None, slot, "retreat"));
+            trajs.push(self.line(&[(g.arm, g.target.position, r.end, o, o)], None, slot, "retreat"));
             names.push("retreat");
         }
         if let (Some(slot), Some(ft)) = (slot, &g.fine_tune) {
