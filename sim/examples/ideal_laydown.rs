@@ -6,7 +6,7 @@
 //! Eq. 7.2). An upper bound for strategies that find those points by perception.
 //!
 //! `cargo run --release --example ideal_laydown -- SHAPE PAIR [instances=1,2,3,4] [seeds=1,2]`,
-//! PAIR one of `long-edge` (towel), `hem-corners`, `shoulders`, `side-seam` (tops), `waist-corners`,
+//! PAIR one of `long-edge`, `short-edge` (towel), `hem-corners`, `shoulders`, `side-seam` (tops), `waist-corners`,
 //! `leg-hems` (jeans). With `PNG=DIR`, the top view after each run goes to DIR.
 
 use std::sync::Arc;
@@ -26,6 +26,9 @@ fn points(spec: &GarmentSpec, size: [f64; 2], pair: &str) -> Option<([f64; 2], [
     match (spec.dimensions, pair) {
         (Dimensions::Towel { .. }, "long-edge") => {
             Some(if w >= h { ([0.0, 0.0], [w, 0.0]) } else { ([0.0, 0.0], [0.0, h]) })
+        }
+        (Dimensions::Towel { .. }, "short-edge") => {
+            Some(if w < h { ([0.0, 0.0], [w, 0.0]) } else { ([0.0, 0.0], [0.0, h]) })
         }
         (Dimensions::Top { body_width, body_length, sleeve_width, .. }, _) => {
             let side = (w - body_width) / 2.0;
@@ -99,13 +102,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let caught = world.close_gripper_on(Arm::Left, vb)?;
             world.advance(world.settings().close_time)?;
             // `lay_down`: the edge across the table at 90% of the points' distance (at most 75 cm),
-            // centred where the library holds it, then the 45-degree drag and one release.
+            // centred where the library holds it, then the 45-degree drag over 62 cm and one
+            // release.
             let half = (0.9 * apart).min(0.75) / 2.0;
             let (y0, x0, z0) = (0.055, 0.65, 0.45);
             move_both(&mut world, [[x0, y0 + half, z0], [x0, y0 - half, z0]], 0.2)?;
             world.advance(2.0)?;
-            move_both(&mut world, [[x0 + 0.15, y0 + half, z0 - 0.19], [x0 + 0.15, y0 - half, z0 - 0.19]], 0.1)?;
-            let end = [near + 0.07, top + 0.02];
+            move_both(&mut world, [[x0 + 0.30, y0 + half, z0 - 0.05], [x0 + 0.30, y0 - half, z0 - 0.05]], 0.1)?;
+            let end = [near + 0.08, top + 0.03];
             move_both(&mut world, [[end[0], y0 + half, end[1]], [end[0], y0 - half, end[1]]], 0.1)?;
             world.open_gripper(Arm::Left)?;
             world.open_gripper(Arm::Right)?;
