@@ -223,7 +223,7 @@ strategy towel/3 {
 ";
     std::fs::write(lib.join("towel/3.drape"), strategy).unwrap();
     let target = Target::load(&lib.join("workcell.ron")).unwrap();
-    let c = compile(&[lib.clone()], &Options::default(), &target);
+    let c = compile(std::slice::from_ref(&lib), &Options::default(), &target);
     assert!(!c.report.has_errors(), "{:?}", c.report.diagnostics);
     let plan = c.plans.first().expect("a plan");
     let slide = plan.steps.iter().find(|s| s.kind == plan::StepKind::Slide).expect("a slide step");

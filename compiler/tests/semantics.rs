@@ -435,8 +435,9 @@ fn the_example_library_passes() {
     let expected = ["approach", "do", "fine_tune", "grasp", "move", "release", "retreat", "slide", "stretch", "wait"];
     assert_eq!(seen, expected.into_iter().collect(), "{seen:?}");
     // Every point a gripper is sent to lies inside Baxter's comfortable workspace
-    // (x 0.3..0.9 m, |y| < 0.7 m, z -0.22..0.75 m; the garment is presented 70 cm up, clear of
-    // the table): targets, pre-grasp and retreat points, waypoints, and the slide's corners.
+    // (x 0.3..0.96 m, |y| < 0.7 m, z -0.22..0.75 m; the garment is presented 70 cm up, clear of
+    // the table, and the lay-down starts 95 cm out, tilted forward): targets, pre-grasp and
+    // retreat points, waypoints, and the slide's corners.
     for s in &r.strategies {
         let mut points = vec![s.start.poses.left.position, s.start.poses.right.position];
         for step in &s.steps {
@@ -454,7 +455,7 @@ fn the_example_library_passes() {
         }
         for [x, y, z] in points {
             assert!(
-                (0.3..=0.9).contains(&x) && y.abs() < 0.7 && (-0.22..=0.75).contains(&z),
+                (0.3..=0.96).contains(&x) && y.abs() < 0.7 && (-0.22..=0.75).contains(&z),
                 "{}: {:?}",
                 s.id,
                 [x, y, z]
