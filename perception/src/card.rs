@@ -240,6 +240,28 @@ pub fn expected_classes(network: Network) -> Vec<String> {
 }
 
 impl ModelCard {
+    /// A card for a network about to be trained: this build's class orders, no weights yet (the
+    /// model's `save` fills them in), no GSM regions, no training record.
+    pub fn new(network: Network, architecture: Architecture, preprocess: Preprocess) -> ModelCard {
+        ModelCard {
+            format: CARD_FORMAT,
+            drape_version: env!("CARGO_PKG_VERSION").into(),
+            network,
+            architecture,
+            weights: WeightsFile {
+                format: WeightsFormat::Safetensors,
+                file: SAFETENSORS_FILE.into(),
+                bytes: 0,
+                sha256: String::new(),
+            },
+            preprocess,
+            classes: expected_classes(network),
+            shape_order: if network == Network::KcNet { Shape::ALL.to_vec() } else { Vec::new() },
+            gsm: None,
+            training: None,
+        }
+    }
+
     /// Reads `DIR/card.ron` and checks it against this build's class orders.
     pub fn load(dir: &Path) -> Result<ModelCard, ModelError> {
         let path = dir.join(CARD_FILE);

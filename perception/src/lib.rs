@@ -6,6 +6,7 @@ pub mod dataset;
 pub mod embeddings;
 pub mod gsm;
 pub mod kde;
+pub mod onnx;
 pub mod plot;
 pub mod preprocess;
 

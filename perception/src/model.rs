@@ -21,36 +21,18 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
 
-use drape_core::{Shape, StrategyId};
+use drape_core::Shape;
 use tch::{CModule, Device, Kind, Tensor, nn};
 
 use crate::card::{
     Architecture, CARD_FORMAT, ModelCard, ModelError, Network, SAFETENSORS_FILE, TORCHSCRIPT_FILE, WeightsFile,
     WeightsFormat,
 };
-use crate::gsm::{ContinuousPerception, Decision, GsmError, GsmRegions};
+use crate::gsm::{ContinuousPerception, Decision, GsmRegions};
 use crate::nets::{FoldedBackbone, GarNet, KcNet, one_hot};
-use crate::preprocess::{DepthFrame, Mask, PreprocessError};
+use crate::preprocess::{DepthFrame, Mask};
 
-/// Why inference failed.
-#[derive(Debug, thiserror::Error)]
-pub enum InferError {
-    /// The frame could not be preprocessed.
-    #[error(transparent)]
-    Preprocess(#[from] PreprocessError),
-    /// The decision rule refused a point.
-    #[error(transparent)]
-    Gsm(#[from] GsmError),
-    /// The input does not fit the model.
-    #[error("{0}")]
-    Input(String),
-    /// libtorch failed.
-    #[error("libtorch: {0}")]
-    Torch(#[from] tch::TchError),
-    /// The model cannot do this.
-    #[error("{0}")]
-    Model(String),
-}
+pub use crate::onnx::{InferError, KcPrediction, pick_configuration};
 
 enum Imp<N> {
     Native { vs: nn::VarStore, net: N, folded: FoldedBackbone },
@@ -348,30 +330,6 @@ impl FramePerception<'_> {
     }
 }
 
-/// A KCNet answer.
-#[derive(Debug, Clone, PartialEq)]
-pub struct KcPrediction {
-    /// The predicted (shape, configuration).
-    pub id: StrategyId,
-    /// Its probability (renormalised over the shape's 10 classes when restricted).
-    pub probability: f64,
-    /// All 50 log-probabilities, class order [`StrategyId::class_index`].
-    pub log_probs: Vec<f32>,
-}
-
-/// Picks the answer from 50 log-probabilities; `restrict` keeps only `shape`'s 10 classes.
-pub fn pick_configuration(log_probs: &[f32], shape: Shape, restrict: bool) -> Option<(StrategyId, f64)> {
-    if log_probs.len() != 50 {
-        return None;
-    }
-    let range = if restrict { shape.index() * 10..shape.index() * 10 + 10 } else { 0..50 };
-    let (best, &lp) = log_probs[range.clone()].iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
-    let best = best + range.start;
-    let mass: f64 = log_probs[range].iter().map(|&v| (v as f64).exp()).sum();
-    let p = (lp as f64).exp() / mass.max(f64::MIN_POSITIVE);
-    Some((StrategyId::from_class_index(best)?, p))
-}
-
 /// A trained KCNet with its card.
 #[derive(Debug)]
 pub struct KcNetModel {
@@ -517,21 +475,5 @@ pub fn install_torchscript(module: &Path, mut card: ModelCard, dir: &Path) -> Re
 
 /// A card for a network before training fills in weights, GSM and training info.
 pub fn new_card(network: Network, architecture: Architecture, preprocess: crate::preprocess::Preprocess) -> ModelCard {
-    ModelCard {
-        format: CARD_FORMAT,
-        drape_version: env!("CARGO_PKG_VERSION").into(),
-        network,
-        architecture,
-        weights: WeightsFile {
-            format: WeightsFormat::Safetensors,
-            file: SAFETENSORS_FILE.into(),
-            bytes: 0,
-            sha256: String::new(),
-        },
-        preprocess,
-        classes: crate::card::expected_classes(network),
-        shape_order: if network == Network::KcNet { Shape::ALL.to_vec() } else { Vec::new() },
-        gsm: None,
-        training: None,
-    }
+    ModelCard::new(network, architecture, preprocess)
 }

@@ -7,7 +7,6 @@ pub mod csv;
 pub mod executor;
 pub mod finetune;
 pub mod library;
-#[cfg(feature = "torch")]
 pub mod models;
 pub mod perception;
 #[cfg(feature = "ros")]

@@ -1,6 +1,7 @@
-//! (feature `torch`) Trained GarNet and KCNet as the [`Perceiver`] of a simulated run: GarNet
-//! sees the shape camera at 10 Hz while the garment is lifted and hangs, and the GSM early-stop
-//! rule decides; KCNet classifies the configuration camera's image of the settled garment.
+//! Trained GarNet and KCNet as the [`Perceiver`] of a simulated run: GarNet sees the shape camera
+//! at 10 Hz while the garment is lifted and hangs, and the GSM early-stop rule decides; KCNet
+//! classifies the configuration camera's image of the settled garment. Both run on tract (pure
+//! Rust, [`drape_perception::onnx`]), so every build perceives, with or without libtorch.
 //!
 //! `--models DIR` holds `DIR/garnet/` and `DIR/kcnet/`, each a model folder as
 //! `drape perception train --out` writes (a card and its weights).
@@ -9,9 +10,8 @@ use std::path::Path;
 use std::sync::Arc;
 
 use drape_perception::gsm::{ContinuousPerception, Decision};
-use drape_perception::model::{GarNetModel, KcNetModel};
+use drape_perception::onnx::{OnnxGarNet, OnnxKcNet};
 use drape_perception::preprocess::{DepthEncoding, DepthFrame, Mask};
-use drape_perception::tch::Device;
 use drape_robot::{CameraRole, Workcell};
 use drape_sim::camera::{DepthImage, Noise, RenderScene, render};
 
@@ -22,8 +22,8 @@ use crate::sim::SimScene;
 
 /// GarNet + KCNet on the CPU.
 pub struct ModelPerceiver {
-    garnet: GarNetModel,
-    kcnet: KcNetModel,
+    garnet: OnnxGarNet,
+    kcnet: OnnxKcNet,
     rule: ContinuousPerception,
     labels: Vec<String>,
     rng: rand_chacha::ChaCha8Rng,
@@ -44,9 +44,9 @@ fn frame_of(image: &DepthImage) -> (DepthFrame, Mask) {
 impl ModelPerceiver {
     /// Loads `dir/garnet` and `dir/kcnet`; `seed` drives the camera noise.
     pub fn load(dir: &Path, seed: u64) -> Result<ModelPerceiver, String> {
-        let garnet = GarNetModel::load(&dir.join("garnet"), Device::Cpu)
+        let garnet = OnnxGarNet::load(&dir.join("garnet"))
             .map_err(|e| format!("cannot load GarNet from {}: {e}", dir.join("garnet").display()))?;
-        let kcnet = KcNetModel::load(&dir.join("kcnet"), Device::Cpu)
+        let kcnet = OnnxKcNet::load(&dir.join("kcnet"))
             .map_err(|e| format!("cannot load KCNet from {}: {e}", dir.join("kcnet").display()))?;
         let regions = garnet.card().gsm.clone().ok_or_else(|| {
             format!("the GarNet card in {} has no GSM regions; train it with `drape perception train`", dir.display())

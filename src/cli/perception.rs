@@ -35,6 +35,15 @@ enum PerceptionCommand {
         /// The model folder.
         model: PathBuf,
     },
+    /// Write a model folder's network as a standalone ONNX file (batch norms folded), the graph
+    /// drape itself runs without libtorch.
+    Export {
+        /// The model folder (safetensors weights).
+        model: PathBuf,
+        /// The `.onnx` file to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 /// Thresholds of the GSM decision rule.
@@ -289,6 +298,7 @@ pub fn run(args: PerceptionArgs, format: Format) -> Exit {
         PerceptionCommand::GsmEval(a) => gsm_eval(a, format),
         PerceptionCommand::Preprocess(a) => preprocess(a, format),
         PerceptionCommand::Info { model } => info(&model, format),
+        PerceptionCommand::Export { model, out } => export(&model, &out, format),
         PerceptionCommand::Train(a) => torch::train(a, format),
         PerceptionCommand::Eval(a) => torch::eval(a, format),
     };
@@ -481,6 +491,15 @@ fn info(dir: &Path, format: Format) -> Result<Exit, String> {
                 );
             }
         }
+    }
+    Ok(Exit::Ok)
+}
+
+fn export(dir: &Path, out: &Path, format: Format) -> Result<Exit, String> {
+    let bytes = drape_perception::onnx::export(dir, out).map_err(|e| e.to_string())?;
+    match format {
+        Format::Json => println!("{}", serde_json::json!({ "model": dir, "onnx": out, "bytes": bytes })),
+        _ => println!("{}: ONNX model written to {} ({bytes} bytes)", dir.display(), out.display()),
     }
     Ok(Exit::Ok)
 }

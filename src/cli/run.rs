@@ -29,7 +29,8 @@ pub enum Backend {
 pub enum Perception {
     /// The simulator's ground truth (labelled as such in every output; `sim` only).
     Oracle,
-    /// Trained GarNet and KCNet models from `--models DIR` (build with `--features torch`).
+    /// Trained GarNet and KCNet models from `--models DIR` (run in pure Rust; training needs
+    /// `--features torch`).
     Models,
     /// What the operator says hangs in the gripper: `--shape` and `--configuration` (`ros` only;
     /// labelled as a declaration in every output).
@@ -330,15 +331,6 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
         }
         _ => {}
     }
-    #[cfg(not(feature = "torch"))]
-    if perception == Perception::Models {
-        return usage(
-            format,
-            "--perception models needs a drape built with `--features torch` (scripts/setup.d/torch.sh installs \
-             libtorch); this build has no networks: use --perception oracle (the simulator's ground truth, labelled \
-             as such)",
-        );
-    }
     if perception == Perception::Models && args.models.is_none() {
         return usage(
             format,
@@ -406,7 +398,6 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
         opts.executor.fine_tune_mode = drape_runtime::FineTuneMode::Designed;
     }
     let mut perceiver: Box<dyn Perceiver> = match (perception, &args.models) {
-        #[cfg(feature = "torch")]
         (Perception::Models, Some(dir)) => match drape_runtime::models::ModelPerceiver::load(dir, args.seed) {
             Ok(m) => Box::new(m),
             Err(e) => return usage(format, e),
@@ -602,7 +593,7 @@ fn print_human(r: &RunResult, lib: &Library, load: &LoadReport, origin: &str, pa
         println!(
             "note: shape and configuration are the simulator's ground truth (--perception oracle), not a perception \
              result; with trained models: `drape run --perception models --models DIR` (DIR/garnet, DIR/kcnet from \
-             `drape perception train --out`, a drape built with --features torch)"
+             `drape perception train --out`)"
         );
     }
 }
