@@ -291,6 +291,15 @@ struct Knot {
     pose: PerArm<Option<Pose>>,
 }
 
+/// How a collision between two waypoints of a motion is placed in its message.
+#[derive(Clone, Copy)]
+enum Between {
+    /// "on the way to waypoint i": the waypoints of free-space motions are far apart.
+    OnTheWay,
+    /// "at waypoint i", like the waypoint's own problems: a straight line's are close together.
+    AtWaypoint,
+}
+
 /// A grasp's fine-tune slot waiting for the trajectory after it (the transition check).
 struct Pending {
     slot: usize,
@@ -570,6 +579,25 @@ impl<'a> Lowerer<'a> {
         true
     }
 
+    /// The checks of a motion at every waypoint after the first (where the arms already are):
+    /// collisions and clearance there and on the joint-space way into it, then joint limits and
+    /// manipulability.
+    fn check_waypoints(&mut self, knots: &[Knot], moving: &[Arm], what: &str, between: Between) {
+        let n = knots.len() - 1;
+        for i in 1..knots.len() {
+            let at = format!("at waypoint {i} of {n} of the {what}");
+            let (a, b) = (knots[i - 1].q, knots[i].q);
+            if self.check_collision(&b, moving, &at) {
+                let on_the_way = match between {
+                    Between::OnTheWay => format!("on the way to waypoint {i} of {n} of the {what}"),
+                    Between::AtWaypoint => at.clone(),
+                };
+                self.check_between(&a, &b, moving, &on_the_way);
+            }
+            self.check_joints(&b, moving, &at);
+        }
+    }
+
     // ------------------------------------------------------------------ trajectories
 
     fn finish_trajectory(
@@ -692,15 +720,7 @@ impl<'a> Lowerer<'a> {
             }
             knots.push(k);
         }
-        for i in 1..knots.len() {
-            let at = format!("at waypoint {i} of {} of the {what}", knots.len() - 1);
-            let between = format!("on the way to waypoint {i} of {} of the {what}", knots.len() - 1);
-            let (a, b) = (knots[i - 1].q, knots[i].q);
-            if self.check_collision(&b, &moving, &at) {
-                self.check_between(&a, &b, &moving, &between);
-            }
-            self.check_joints(&b, &moving, &at);
-        }
+        self.check_waypoints(&knots, &moving, what, Between::OnTheWay);
         self.q = knots.last().expect("knots").q;
         self.finish_trajectory(plan::Motion::Joint, slot, &moving, knots, speed)
     }
@@ -810,15 +830,7 @@ impl<'a> Lowerer<'a> {
             }
             knots.push(k);
         }
-        let n = knots.len() - 1;
-        for i in 1..knots.len() {
-            let at = format!("at waypoint {i} of {n} of the {what}");
-            let (a, b) = (knots[i - 1].q, knots[i].q);
-            if self.check_collision(&b, &moving, &at) {
-                self.check_between(&a, &b, &moving, &at);
-            }
-            self.check_joints(&b, &moving, &at);
-        }
+        self.check_waypoints(&knots, &moving, what, Between::AtWaypoint);
         self.q = knots.last().expect("knots").q;
         self.finish_trajectory(plan::Motion::Cartesian, slot, &moving, knots, speed)
     }
