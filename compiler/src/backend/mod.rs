@@ -579,6 +579,29 @@ impl<'a> Lowerer<'a> {
         true
     }
 
+    /// `E0402` when a joint of `arm` jumps more than `flip_threshold` between two samples of a
+    /// straight line, `along` metres from its start; whether it did.
+    fn check_flip(&mut self, arm: Arm, from: &Joints, to: &Joints, what: &str, along: f64) -> bool {
+        let (jump, j) = max_delta(from, to);
+        if jump > self.opts.flip_threshold {
+            let name = self.chain(arm).joint_names()[j].clone();
+            self.report(
+                Code::ConfigurationFlip,
+                Some(arm),
+                format!(
+                    "the {arm} arm must flip during the {what}: {name} jumps {:.0} deg {:.0} mm along the line",
+                    jump.to_degrees(),
+                    along * 1e3
+                ),
+                "no continuous joint path along this line",
+                "shorten the line, change the orientation so the wrist stays mid-range, or `move` the arm into a better configuration first",
+            );
+            true
+        } else {
+            false
+        }
+    }
+
     /// The checks of a motion at every waypoint after the first (where the arms already are):
     /// collisions and clearance there and on the joint-space way into it, then joint limits and
     /// manipulability.
@@ -750,21 +773,8 @@ impl<'a> Lowerer<'a> {
                     Err(f) if me.line_broken => f.best,
                     Err(_) => match me.ik(*arm, &target, &s, 100) {
                         Ok(sol) => {
-                            let (jump, j) = max_delta(&s, &sol.joints);
-                            if jump > me.opts.flip_threshold {
+                            if me.check_flip(*arm, &s, &sol.joints, what, t * length) {
                                 me.line_broken = true;
-                                let name = me.chain(*arm).joint_names()[j].clone();
-                                me.report(
-                                    Code::ConfigurationFlip,
-                                    Some(*arm),
-                                    format!(
-                                        "the {arm} arm must flip during the {what}: {name} jumps {:.0} deg {:.0} mm along the line",
-                                        jump.to_degrees(),
-                                        t * length * 1e3
-                                    ),
-                                    "no continuous joint path along this line",
-                                    "shorten the line, change the orientation so the wrist stays mid-range, or `move` the arm into a better configuration first",
-                                );
                             }
                             sol.joints
                         }
@@ -803,20 +813,8 @@ impl<'a> Lowerer<'a> {
                 continue;
             }
             for (arm, _, _, _, _) in arms {
-                let (jump, j) = max_delta(q0.get(*arm), q1.get(*arm));
-                if jump > self.opts.flip_threshold && !self.line_broken {
-                    let name = self.chain(*arm).joint_names()[j].clone();
-                    self.report(
-                        Code::ConfigurationFlip,
-                        Some(*arm),
-                        format!(
-                            "the {arm} arm must flip during the {what}: {name} jumps {:.0} deg {:.0} mm along the line",
-                            jump.to_degrees(),
-                            t1 * length * 1e3
-                        ),
-                        "no continuous joint path along this line",
-                        "shorten the line, change the orientation so the wrist stays mid-range, or `move` the arm into a better configuration first",
-                    );
+                if !self.line_broken {
+                    self.check_flip(*arm, q0.get(*arm), q1.get(*arm), what, t1 * length);
                 }
             }
             accepted.push((t1, q1));
