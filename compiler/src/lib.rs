@@ -17,12 +17,11 @@ pub mod thesis_csv;
 pub mod units;
 pub mod verify;
 
-pub use backend::{
-    BackendOptions, Compiled, Lowered, Stats, check_plan_fresh, compile, compile_report, lower_strategy, source_hash,
-};
+pub use backend::{BackendOptions, Compiled, Lowered, Stats, compile, compile_report, lower_strategy};
 pub use check::{IoProblem, Options, Report, check, check_with};
 pub use loader::{FsLoader, Loader, MemoryLoader, PathKind};
 pub use lower::RELEASE_HEIGHT;
+pub use plan::{check_plan_fresh, source_hash};
 pub use target::{Target, TargetError};
 pub use thesis_csv::export_csv;
 pub use verify::{FaultKind, PlanFault, PlanFaults, VerifiedPlan, verify};

@@ -202,39 +202,6 @@ pub fn compile_report(mut report: Report, options: &Options, target: &Target, fr
     Compiled { report, plans, stats }
 }
 
-/// SHA-256 over the text of a strategy's file and every module it imports, in import order
-/// (each text followed by a NUL byte): the plan's `hashes.source`.
-pub fn source_hash(report: &Report, strategy: &CheckedStrategy) -> String {
-    let mut bytes = Vec::new();
-    let files =
-        report.imports.get(strategy.source.file.0 as usize).cloned().unwrap_or_else(|| vec![strategy.source.file]);
-    for f in files {
-        if let Some(src) = report.sources.get(f) {
-            bytes.extend_from_slice(src.text().as_bytes());
-            bytes.push(0);
-        }
-    }
-    drape_core::sha256_hex(&bytes)
-}
-
-/// Whether a plan still matches its strategy source (re-read from `plan.header.source` with the
-/// modules it imports), the robot description and the workcell of `target`.
-pub fn check_plan_fresh(plan: &Plan, target: &Target) -> Result<(), plan::Stale> {
-    let options = Options { workcell: Some(target.workcell.clone()), ..Options::default() };
-    let report = check(std::slice::from_ref(&plan.header.source), &options);
-    let current = report
-        .strategies
-        .iter()
-        .find(|s| s.id == plan.header.strategy)
-        .map(|s| source_hash(&report, s))
-        // The file is gone or no longer checks: its text is not what was compiled.
-        .unwrap_or_else(|| {
-            let text = std::fs::read(&plan.header.source).unwrap_or_default();
-            drape_core::sha256_hex(&text)
-        });
-    plan.check_fresh(Some(&current), &target.robot_hash, &target.workcell_hash)
-}
-
 /// Lowers one checked strategy of `report` against `target`.
 pub fn lower_strategy(strategy: &CheckedStrategy, report: &Report, target: &Target, opts: &BackendOptions) -> Lowered {
     let mut l = Lowerer::new(strategy, report, target, opts);
@@ -908,7 +875,7 @@ impl<'a> Lowerer<'a> {
             description: s.docs.clone(),
             source: s.path.clone(),
             hashes: plan::Hashes {
-                source: source_hash(self.report, s),
+                source: plan::source_hash(self.report, s),
                 robot: self.target.robot_hash.clone(),
                 workcell: self.target.workcell_hash.clone(),
             },

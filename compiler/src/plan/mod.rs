@@ -41,6 +41,10 @@ use drape_core::{Arm, Pose, StrategyId};
 use drape_robot::Joints;
 use serde::{Deserialize, Serialize};
 
+mod freshness;
+
+pub use freshness::{Stale, check_plan_fresh, source_hash};
+
 /// The plan schema version this build writes and reads (2: [`Header::digest`]; 3: the zero
 /// correction's verified sample is the designed path, and every sample keeps the waypoint's orientation).
 pub const PLAN_SCHEMA: u32 = 3;
@@ -524,22 +528,6 @@ pub enum PlanError {
     },
 }
 
-/// Why a plan no longer matches what it would run with.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error(
-    "plan for {strategy} is stale: {what} changed since it was compiled (plan {planned}, now {current}); recompile it with `drape compile`"
-)]
-pub struct Stale {
-    /// The plan's strategy.
-    pub strategy: StrategyId,
-    /// `"the strategy source"`, `"the robot description"` or `"the workcell"`.
-    pub what: &'static str,
-    /// Short hash recorded in the plan.
-    pub planned: String,
-    /// Short hash of what is in use now.
-    pub current: String,
-}
-
 impl Plan {
     /// Serialises to pretty RON.
     pub fn to_ron(&self) -> String {
@@ -603,26 +591,6 @@ impl Plan {
     /// The conventional file name, e.g. `towel-3.plan.ron`.
     pub fn file_name(id: StrategyId) -> String {
         format!("{}-{}.{PLAN_EXTENSION}", id.shape, id.configuration)
-    }
-
-    /// Checks the plan's hashes against the inputs in use now (`source` may be `None` when the
-    /// strategy text is not at hand, e.g. on the robot PC).
-    pub fn check_fresh(&self, source: Option<&str>, robot: &str, workcell: &str) -> Result<(), Stale> {
-        let h = &self.header.hashes;
-        let short = |s: &str| s.chars().take(12).collect::<String>();
-        let checks = [
-            ("the strategy source", Some(h.source.as_str()), source),
-            ("the robot description", Some(h.robot.as_str()), Some(robot)),
-            ("the workcell", Some(h.workcell.as_str()), Some(workcell)),
-        ];
-        for (what, planned, current) in checks {
-            if let (Some(p), Some(c)) = (planned, current)
-                && p != c
-            {
-                return Err(Stale { strategy: self.header.strategy, what, planned: short(p), current: short(c) });
-            }
-        }
-        Ok(())
     }
 
     /// Every trajectory of the plan, in order.
