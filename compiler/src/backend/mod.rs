@@ -22,7 +22,14 @@
 //! Strategies are lowered in parallel (rayon); one strategy's diagnostics never depend on another.
 
 pub(crate) mod envelope;
+mod ik;
+mod options;
+mod reporting;
 mod timing;
+
+pub(crate) use ik::ik_target;
+pub use options::{BackendOptions, Stats};
+pub(crate) use reporting::fmt_cm;
 
 use std::collections::HashSet;
 use std::path::PathBuf;
@@ -30,111 +37,16 @@ use std::time::Instant;
 
 use drape_core::{Arm, Pose};
 use drape_grammar::diagnostics::{Code, Diagnostic};
-use drape_robot::nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
-use drape_robot::{DOF, IkFailure, IkOptions, IkSolution, IkTarget, Joints};
+use drape_robot::nalgebra::Vector3;
+use drape_robot::{DOF, Joints};
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
-use crate::geometry::{add_scaled, norm, pointing, sub};
+use crate::geometry::{add_scaled, norm, sub};
 use crate::ir::{self, CheckedStrategy, SourceRef, Vec3};
 use crate::plan::{self, PerArm, Plan, Trajectory, Waypoint};
 use crate::target::Target;
 use crate::{Options, Report, check};
-
-/// Settings of the back end; the defaults are what `drape compile` and `drape check` use.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct BackendOptions {
-    /// Run the kinematic checks at all (`drape check --no-kinematics` turns them off).
-    pub kinematics: bool,
-    /// Fraction of each joint's URDF velocity limit used.
-    pub velocity_scale: f64,
-    /// Joint acceleration limit, rad/s^2 (Baxter's URDF gives none; 1.0 is a gentle,
-    /// garment-safe value, about a third of what Baxter's own joint trajectory action allows).
-    pub acceleration: f64,
-    /// Speed of straight-line segments without an `at SPEED` clause, m/s.
-    pub cartesian_speed: f64,
-    /// Seconds budgeted for each gripper command (Baxter's electric gripper closes in about 1 s).
-    pub gripper_time: f64,
-    /// A joint closer than this to a limit is warned about, radians.
-    pub limit_margin: f64,
-    /// Manipulability below this is warned about.
-    pub min_manipulability: f64,
-    /// Smallest distance between the two gripper frames, metres.
-    pub gripper_clearance: f64,
-    /// Largest distance of a gripper from its straight line between waypoints, metres.
-    pub path_tolerance: f64,
-    /// Largest distance between consecutive waypoints of a straight line, metres.
-    pub max_cartesian_step: f64,
-    /// Joint-space step of the collision checks between waypoints, radians.
-    pub collision_step: f64,
-    /// Joint-space step of the collision checks of the free-space motions into and out of each
-    /// shifted fine-tune sample, radians (coarse-to-fine: the designed motion, which these stay
-    /// within a few centimetres of, is checked every `collision_step`).
-    pub envelope_motion_step: f64,
-    /// A joint change larger than this between close waypoints of a line is a flip, radians.
-    pub flip_threshold: f64,
-    /// How high above the table top a sliding gripper must stay, metres.
-    pub table_clearance: f64,
-    /// Grid spacing of fine-tune envelope verification, metres (`None`: half the largest
-    /// extent of each envelope, at least 1 cm, so the centre, the extremes of each axis and the
-    /// points between are verified).
-    pub envelope_resolution: Option<f64>,
-}
-
-impl Default for BackendOptions {
-    fn default() -> BackendOptions {
-        BackendOptions {
-            kinematics: true,
-            velocity_scale: 0.5,
-            acceleration: 1.0,
-            cartesian_speed: 0.1,
-            gripper_time: 1.0,
-            limit_margin: 3f64.to_radians(),
-            min_manipulability: 0.015,
-            gripper_clearance: 0.08,
-            path_tolerance: 0.001,
-            max_cartesian_step: 0.05,
-            collision_step: 0.05,
-            envelope_motion_step: 0.2,
-            flip_threshold: 0.5,
-            table_clearance: 0.01,
-            envelope_resolution: None,
-        }
-    }
-}
-
-/// Where the time of a compilation went (seconds; the per-stage figures are summed over the
-/// threads that lowered strategies in parallel).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct Stats {
-    /// Wall time of the front end (reading, parsing, name/unit/type and gripper-state checks).
-    pub front_end: f64,
-    /// Wall time of the back end (all strategies, in parallel).
-    pub back_end: f64,
-    /// Inverse kinematics of path waypoints and goals.
-    pub ik: f64,
-    /// Collision and clearance checks of the paths.
-    pub collision: f64,
-    /// Fine-tune envelope verification (its IK and collision checks included).
-    pub envelopes: f64,
-    /// IK problems solved.
-    pub ik_solves: usize,
-    /// Configurations collision-checked.
-    pub collision_checks: usize,
-    /// Waypoints in the plans.
-    pub waypoints: usize,
-}
-
-impl Stats {
-    fn add(&mut self, o: &Stats) {
-        self.ik += o.ik;
-        self.collision += o.collision;
-        self.envelopes += o.envelopes;
-        self.ik_solves += o.ik_solves;
-        self.collision_checks += o.collision_checks;
-        self.waypoints += o.waypoints;
-    }
-}
+use ik::UNTUCKED;
 
 /// The result of [`compile`]: every diagnostic (front end and kinematics) and one plan per
 /// strategy without errors.
@@ -213,24 +125,6 @@ pub fn lower_strategy(strategy: &CheckedStrategy, report: &Report, target: &Targ
     Lowered { plan, draft, diagnostics: l.diags, stats: l.stats }
 }
 
-// ------------------------------------------------------------------------------ lowering machinery
-
-/// Baxter's untucked configuration: the seed of start poses.
-const UNTUCKED: PerArm<Joints> =
-    PerArm { left: [-0.08, -1.0, -1.19, 1.94, 0.67, 1.03, -0.5], right: [0.08, -1.0, 1.19, 1.94, -0.67, 1.03, 0.5] };
-
-/// The IK problem for a gripper at `position` under an orientation constraint.
-pub(crate) fn ik_target(position: Vec3, o: &ir::Orientation) -> IkTarget {
-    let t = Translation3::new(position[0], position[1], position[2]);
-    match *o {
-        ir::Orientation::Fixed { quaternion: [x, y, z, w] } => {
-            IkTarget::full(Isometry3::from_parts(t, UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z))))
-        }
-        ir::Orientation::Axis { axis } => IkTarget::free_yaw(Isometry3::from_parts(t, pointing(axis, 0.0))),
-        ir::Orientation::Free => IkTarget::free_yaw(Isometry3::from_parts(t, pointing([0.0, 0.0, -1.0], 0.0))),
-    }
-}
-
 fn lerp_q(a: &Joints, b: &Joints, u: f64) -> Joints {
     std::array::from_fn(|i| a[i] + (b[i] - a[i]) * u)
 }
@@ -241,14 +135,6 @@ fn lerp3(a: Vec3, b: Vec3, u: f64) -> Vec3 {
 
 fn max_delta(a: &Joints, b: &Joints) -> (f64, usize) {
     (0..DOF).map(|i| ((b[i] - a[i]).abs(), i)).fold((0.0, 0), |m, x| if x.0 > m.0 { x } else { m })
-}
-
-pub(crate) fn fmt_cm(v: Vec3) -> String {
-    let c = |x: f64| {
-        let r = (x * 1000.0).round() / 10.0;
-        if r == 0.0 { "0".to_string() } else { format!("{r} cm") }
-    };
-    format!("({}, {}, {})", c(v[0]), c(v[1]), c(v[2]))
 }
 
 /// A state of both arms at a waypoint, with the designed pose of each moving arm.
@@ -321,103 +207,6 @@ impl<'a> Lowerer<'a> {
             slot_sources: std::collections::HashMap::new(),
         }
     }
-
-    fn chain(&self, arm: Arm) -> &'a drape_robot::Chain {
-        self.target.robot.arm(arm)
-    }
-
-    fn fk_pose(&self, arm: Arm, q: &Joints) -> Pose {
-        Pose::from_isometry(&self.chain(arm).fk(q))
-    }
-
-    fn tool_point(&self, arm: Arm, q: &Joints) -> Vector3<f64> {
-        self.chain(arm).fk_frame(q).p
-    }
-
-    // ------------------------------------------------------------------ diagnostics
-
-    fn report_at(
-        &mut self,
-        src: &(SourceRef, Vec<SourceRef>),
-        code: Code,
-        arm: Option<Arm>,
-        message: String,
-        label: &str,
-        help: &str,
-    ) {
-        if !self.reported.insert((code, arm)) {
-            return;
-        }
-        let mut d = Diagnostic::new(code, message).with_primary(src.0.file, src.0.span, label).with_help(help);
-        for call in src.1.iter().rev() {
-            d = d.with_secondary(call.file, call.span, "in the routine called here");
-        }
-        if d.is_error() {
-            self.failed = true;
-        }
-        self.diags.push(d);
-    }
-
-    fn report(&mut self, code: Code, arm: Option<Arm>, message: String, label: &str, help: &str) {
-        let src = self.src.clone();
-        self.report_at(&src, code, arm, message, label, help);
-    }
-
-    fn unreachable(&mut self, arm: Arm, f: &IkFailure, what: &str) {
-        let limits = if f.at_limits.is_empty() {
-            String::new()
-        } else {
-            format!("; joints at their limits there: {}", f.at_limits.join(", "))
-        };
-        self.report(
-            Code::UnreachablePose,
-            Some(arm),
-            format!(
-                "the {arm} arm cannot reach {what}: the closest it gets is {:.1} mm and {:.1} deg off{limits}",
-                f.position_error * 1e3,
-                f.rotation_error.to_degrees()
-            ),
-            "unreachable for Baxter",
-            "move the target towards that arm's shoulder, or relax its orientation (`pointing D` without `yaw`)",
-        );
-    }
-
-    // ------------------------------------------------------------------ IK
-
-    fn ik(&mut self, arm: Arm, target: &IkTarget, seed: &Joints, restarts: u32) -> Result<IkSolution, IkFailure> {
-        let t = Instant::now();
-        let opts = IkOptions { max_restarts: restarts, closest_to_seed: true, ..IkOptions::default() };
-        let r = self.chain(arm).solve_ik(target, seed, &opts);
-        self.stats.ik += t.elapsed().as_secs_f64();
-        self.stats.ik_solves += 1;
-        r
-    }
-
-    /// A goal of a free-space motion: near the seed, collision-free against `other` if possible.
-    fn solve_goal(&mut self, arm: Arm, target: &IkTarget, seed: &Joints, other: &Joints, what: &str) -> Joints {
-        let sol = match self.ik(arm, target, seed, 0).or_else(|_| self.ik(arm, target, seed, 100)) {
-            Ok(s) => s.joints,
-            Err(f) => {
-                self.unreachable(arm, &f, what);
-                return f.best;
-            }
-        };
-        let pair = |q: Joints| match arm {
-            Arm::Left => PerArm { left: q, right: *other },
-            Arm::Right => PerArm { left: *other, right: q },
-        };
-        if !self.collides(&pair(sol)) {
-            return sol;
-        }
-        let t = Instant::now();
-        let opts = IkOptions { max_restarts: 20, closest_to_seed: true, ..IkOptions::default() };
-        let free = self.target.collision.solve_ik_collision_free(arm, target, seed, other, &opts, 12);
-        self.stats.ik += t.elapsed().as_secs_f64();
-        self.stats.ik_solves += 12;
-        free.map(|s| s.joints).unwrap_or(sol)
-    }
-
-    // ------------------------------------------------------------------ checks
 
     fn collides(&mut self, q: &PerArm<Joints>) -> bool {
         let t = Instant::now();
@@ -588,8 +377,6 @@ impl<'a> Lowerer<'a> {
         }
     }
 
-    // ------------------------------------------------------------------ trajectories
-
     fn finish_trajectory(
         &mut self,
         motion: plan::Motion,
@@ -649,17 +436,6 @@ impl<'a> Lowerer<'a> {
     fn knot_here(&self, moving: &[Arm]) -> Knot {
         let pose = |arm: Arm| moving.contains(&arm).then(|| self.fk_pose(arm, self.q.get(arm)));
         Knot { q: self.q, pose: PerArm { left: pose(Arm::Left), right: pose(Arm::Right) } }
-    }
-
-    /// Designed pose of a solved waypoint: the target position, the fixed orientation or the one
-    /// the solver chose about a free axis.
-    fn designed_pose(&self, arm: Arm, position: Vec3, o: &ir::Orientation, q: &Joints) -> Pose {
-        let fk = self.fk_pose(arm, q);
-        let orientation = match *o {
-            ir::Orientation::Fixed { quaternion } => quaternion,
-            _ => fk.orientation,
-        };
-        Pose { position, orientation }
     }
 
     /// A free-space motion of one or both arms through their goals (stopping at each).
@@ -799,8 +575,6 @@ impl<'a> Lowerer<'a> {
         self.q = knots.last().expect("knots").q;
         self.finish_trajectory(plan::Motion::Cartesian, slot, &moving, knots, speed)
     }
-
-    // ------------------------------------------------------------------ steps
 
     fn run(&mut self) -> Plan {
         let s = self.strategy;
