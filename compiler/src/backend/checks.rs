@@ -9,7 +9,9 @@ use drape_core::Arm;
 use drape_grammar::diagnostics::Code;
 use drape_robot::Joints;
 
-use super::{Knot, Lowerer, fmt_cm, lerp_q, max_delta};
+use super::sampling::{lerp_q, max_delta};
+use super::trajectory::Knot;
+use super::{Lowerer, fmt_cm};
 use crate::ir::Vec3;
 use crate::plan::{PerArm, Trajectory};
 

@@ -15,8 +15,9 @@ use drape_grammar::diagnostics::Code;
 use drape_robot::nalgebra::Vector3;
 use drape_robot::{DOF, IkOptions, IkTarget, Joints};
 
-use super::{Lowerer, Pending, fmt_cm, lerp_q};
-use crate::ir;
+use super::sampling::lerp_q;
+use super::{Lowerer, fmt_cm};
+use crate::ir::{self, SourceRef};
 use crate::plan::{Action, Envelope, EnvelopeSample, PerArm, Plan, Trajectory, VerifiedEnvelope};
 
 /// The grid of corrections for an envelope, the centre first, and its spacing.
@@ -49,6 +50,15 @@ pub(crate) fn grid(c: &ir::Correction, resolution: Option<f64>) -> (f64, Vec<[f6
         }
     }
     (r, out)
+}
+
+/// A grasp's fine-tune slot waiting for the trajectory after it (the transition check).
+pub(super) struct Pending {
+    slot: usize,
+    arm: Arm,
+    source: (SourceRef, Vec<SourceRef>),
+    /// The shifted final joints of each sample.
+    finals: Vec<([f64; 3], Joints)>,
 }
 
 /// Why one correction fails, and how badly (for picking the worst).

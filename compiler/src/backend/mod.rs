@@ -26,7 +26,9 @@ pub(crate) mod envelope;
 mod ik;
 mod options;
 mod reporting;
+mod sampling;
 mod timing;
+mod trajectory;
 
 pub(crate) use ik::ik_target;
 pub use options::{BackendOptions, Stats};
@@ -36,18 +38,17 @@ use std::collections::HashSet;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use drape_core::{Arm, Pose};
+use drape_core::Arm;
 use drape_grammar::diagnostics::{Code, Diagnostic};
-use drape_robot::nalgebra::Vector3;
-use drape_robot::{DOF, Joints};
+use drape_robot::Joints;
 use rayon::prelude::*;
 
-use crate::geometry::{add_scaled, norm, sub};
+use crate::geometry::sub;
 use crate::ir::{self, CheckedStrategy, SourceRef, Vec3};
-use crate::plan::{self, PerArm, Plan, Trajectory, Waypoint};
+use crate::plan::{self, PerArm, Plan};
 use crate::target::Target;
 use crate::{Options, Report, check};
-use checks::Between;
+use envelope::Pending;
 use ik::UNTUCKED;
 
 /// The result of [`compile`]: every diagnostic (front end and kinematics) and one plan per
@@ -127,34 +128,6 @@ pub fn lower_strategy(strategy: &CheckedStrategy, report: &Report, target: &Targ
     Lowered { plan, draft, diagnostics: l.diags, stats: l.stats }
 }
 
-fn lerp_q(a: &Joints, b: &Joints, u: f64) -> Joints {
-    std::array::from_fn(|i| a[i] + (b[i] - a[i]) * u)
-}
-
-fn lerp3(a: Vec3, b: Vec3, u: f64) -> Vec3 {
-    add_scaled(a, sub(b, a), u)
-}
-
-fn max_delta(a: &Joints, b: &Joints) -> (f64, usize) {
-    (0..DOF).map(|i| ((b[i] - a[i]).abs(), i)).fold((0.0, 0), |m, x| if x.0 > m.0 { x } else { m })
-}
-
-/// A state of both arms at a waypoint, with the designed pose of each moving arm.
-#[derive(Clone)]
-struct Knot {
-    q: PerArm<Joints>,
-    pose: PerArm<Option<Pose>>,
-}
-
-/// A grasp's fine-tune slot waiting for the trajectory after it (the transition check).
-struct Pending {
-    slot: usize,
-    arm: Arm,
-    source: (SourceRef, Vec<SourceRef>),
-    /// The shifted final joints of each sample.
-    finals: Vec<([f64; 3], Joints)>,
-}
-
 struct Lowerer<'a> {
     strategy: &'a CheckedStrategy,
     report: &'a Report,
@@ -199,205 +172,6 @@ impl<'a> Lowerer<'a> {
             carry: None,
             slot_sources: std::collections::HashMap::new(),
         }
-    }
-
-    fn finish_trajectory(
-        &mut self,
-        motion: plan::Motion,
-        slot: Option<usize>,
-        moving: &[Arm],
-        knots: Vec<Knot>,
-        speed: Option<f64>,
-    ) -> Trajectory {
-        let slot = slot.or(self.carry.filter(|(_, arm)| moving.contains(arm)).map(|(id, _)| id));
-        if let Some(next) = knots.get(1) {
-            let (base, next) = (knots[0].q, next.q);
-            self.finish_pending(&base, &next);
-        }
-        let mut velocity = Vec::new();
-        for &arm in moving {
-            velocity.extend(self.chain(arm).velocity_limits().iter().map(|v| v * self.opts.velocity_scale));
-        }
-        let flat: Vec<Vec<f64>> =
-            knots.iter().map(|k| moving.iter().flat_map(|a| k.q.get(*a).iter().copied()).collect()).collect();
-        let chords: Vec<f64> = knots
-            .windows(2)
-            .map(|w| {
-                moving
-                    .iter()
-                    .map(|a| {
-                        let p = |k: &Knot| k.pose.get(*a).map(|p| p.position).unwrap_or([0.0; 3]);
-                        norm(sub(p(&w[1]), p(&w[0])))
-                    })
-                    .fold(0.0, f64::max)
-            })
-            .collect();
-        let cartesian = motion == plan::Motion::Cartesian;
-        let limits = timing::Limits {
-            velocity: &velocity,
-            acceleration: self.opts.acceleration,
-            cartesian_speed: if cartesian { Some(speed.unwrap_or(self.opts.cartesian_speed)) } else { speed },
-            stop_at_knots: !cartesian,
-        };
-        let times = timing::parameterise(&flat, &chords, &limits);
-        self.stats.waypoints += knots.len();
-        let points = knots
-            .into_iter()
-            .zip(times)
-            .map(|(k, time)| {
-                let point = |arm: Arm| {
-                    moving.contains(&arm).then(|| plan::ArmPoint {
-                        joints: *k.q.get(arm),
-                        pose: k.pose.get(arm).unwrap_or_else(|| Pose::IDENTITY),
-                    })
-                };
-                Waypoint { time, left: point(Arm::Left), right: point(Arm::Right) }
-            })
-            .collect();
-        Trajectory { motion, fine_tune_slot: slot, points }
-    }
-
-    fn knot_here(&self, moving: &[Arm]) -> Knot {
-        let pose = |arm: Arm| moving.contains(&arm).then(|| self.fk_pose(arm, self.q.get(arm)));
-        Knot { q: self.q, pose: PerArm { left: pose(Arm::Left), right: pose(Arm::Right) } }
-    }
-
-    /// A free-space motion of one or both arms through their goals (stopping at each).
-    fn joint_move(
-        &mut self,
-        goals: &[(Arm, Vec<ir::ArmPose>)],
-        speed: Option<f64>,
-        slot: Option<usize>,
-        what: &str,
-    ) -> Trajectory {
-        let moving: Vec<Arm> = goals.iter().map(|g| g.0).collect();
-        let start = self.knot_here(&moving);
-        // Each arm's sequence of (joints, designed pose), its current state first.
-        let mut seqs: Vec<(Arm, Vec<(Joints, Pose)>)> = Vec::new();
-        for (arm, poses) in goals {
-            let arm = *arm;
-            let mut seq = vec![(*self.q.get(arm), start.pose.get(arm).unwrap_or(Pose::IDENTITY))];
-            let other = *self.q.get(arm.other());
-            for (i, p) in poses.iter().enumerate() {
-                let seed = seq.last().expect("non-empty").0;
-                let label = if poses.len() > 1 && i + 1 < poses.len() {
-                    format!("waypoint {} of the {what} ({})", i + 1, fmt_cm(p.position))
-                } else {
-                    format!("the {what} {}", fmt_cm(p.position))
-                };
-                let q = self.solve_goal(arm, &ik_target(p.position, &p.orientation), &seed, &other, &label);
-                seq.push((q, self.designed_pose(arm, p.position, &p.orientation, &q)));
-            }
-            seqs.push((arm, seq));
-        }
-        let n = seqs.iter().map(|s| s.1.len() - 1).max().unwrap_or(0).max(1);
-        let mut knots = vec![start];
-        for m in 1..=n {
-            let mut k = Knot { q: self.q, pose: PerArm { left: None, right: None } };
-            for (arm, seq) in &seqs {
-                let count = seq.len() - 1;
-                let u = m as f64 * count as f64 / n as f64;
-                let i = (u.floor() as usize).min(count);
-                let frac = u - i as f64;
-                let (q, pose) = if i >= count || frac < 1e-9 {
-                    seq[i]
-                } else {
-                    let q = lerp_q(&seq[i].0, &seq[i + 1].0, frac);
-                    (q, self.fk_pose(*arm, &q))
-                };
-                *k.q.get_mut(*arm) = q;
-                *k.pose.get_mut(*arm) = Some(pose);
-            }
-            knots.push(k);
-        }
-        self.check_waypoints(&knots, &moving, what, Between::OnTheWay);
-        self.q = knots.last().expect("knots").q;
-        self.finish_trajectory(plan::Motion::Joint, slot, &moving, knots, speed)
-    }
-
-    /// A straight Cartesian line of one or both arms (orientation constraints kept), sampled
-    /// adaptively; returns the trajectory.
-    fn line(
-        &mut self,
-        arms: &[(Arm, Vec3, Vec3, ir::Orientation, ir::Orientation)],
-        speed: Option<f64>,
-        slot: Option<usize>,
-        what: &str,
-    ) -> Trajectory {
-        let moving: Vec<Arm> = arms.iter().map(|a| a.0).collect();
-        let length = arms.iter().map(|a| norm(sub(a.2, a.1))).fold(0.0, f64::max);
-        let start = self.knot_here(&moving);
-        let mut accepted: Vec<(f64, PerArm<Joints>)> = vec![(0.0, self.q)];
-        let solve_at = |me: &mut Self, t: f64, seed: &PerArm<Joints>| -> PerArm<Joints> {
-            let mut q = *seed;
-            for (arm, from, to, o0, o1) in arms {
-                let p = lerp3(*from, *to, t);
-                let target = ik_target(p, &o0.towards(o1, t));
-                let s = *seed.get(*arm);
-                let solved = match me.ik(*arm, &target, &s, 0) {
-                    Ok(sol) => sol.joints,
-                    // One error per line is enough: the rest of it follows the best effort.
-                    Err(f) if me.line_broken => f.best,
-                    Err(_) => match me.ik(*arm, &target, &s, 100) {
-                        Ok(sol) => {
-                            if me.check_flip(*arm, &s, &sol.joints, what, t * length) {
-                                me.line_broken = true;
-                            }
-                            sol.joints
-                        }
-                        Err(f) => {
-                            me.line_broken = true;
-                            me.unreachable(
-                                *arm,
-                                &f,
-                                &format!("the {what} {:.0} mm along the line at {}", t * length * 1e3, fmt_cm(p)),
-                            );
-                            f.best
-                        }
-                    },
-                };
-                *q.get_mut(*arm) = solved;
-            }
-            q
-        };
-        self.line_broken = false;
-        let q1 = solve_at(self, 1.0, &self.q.clone());
-        let mut stack = vec![(0.0, self.q, 1.0, q1, 0u32)];
-        while let Some((t0, q0, t1, q1, depth)) = stack.pop() {
-            let seg = length * (t1 - t0);
-            let mut dev = 0.0f64;
-            for (arm, from, to, _, _) in arms {
-                let mid = lerp_q(q0.get(*arm), q1.get(*arm), 0.5);
-                let p = self.tool_point(*arm, &mid);
-                dev = dev.max((p - Vector3::from(lerp3(*from, *to, (t0 + t1) / 2.0))).norm());
-            }
-            let split = dev > self.opts.path_tolerance || seg > self.opts.max_cartesian_step;
-            if split && depth < 12 && !self.line_broken {
-                let tm = (t0 + t1) / 2.0;
-                let qm = solve_at(self, tm, &q0);
-                stack.push((tm, qm, t1, q1, depth + 1));
-                stack.push((t0, q0, tm, qm, depth + 1));
-                continue;
-            }
-            for (arm, _, _, _, _) in arms {
-                if !self.line_broken {
-                    self.check_flip(*arm, q0.get(*arm), q1.get(*arm), what, t1 * length);
-                }
-            }
-            accepted.push((t1, q1));
-        }
-        let mut knots = vec![start];
-        for (t, q) in accepted.iter().skip(1) {
-            let mut k = Knot { q: *q, pose: PerArm { left: None, right: None } };
-            for (arm, from, to, o0, o1) in arms {
-                let o = o0.towards(o1, *t);
-                *k.pose.get_mut(*arm) = Some(self.designed_pose(*arm, lerp3(*from, *to, *t), &o, q.get(*arm)));
-            }
-            knots.push(k);
-        }
-        self.check_waypoints(&knots, &moving, what, Between::AtWaypoint);
-        self.q = knots.last().expect("knots").q;
-        self.finish_trajectory(plan::Motion::Cartesian, slot, &moving, knots, speed)
     }
 
     fn run(&mut self) -> Plan {
