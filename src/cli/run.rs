@@ -55,7 +55,8 @@ pub struct RunArgs {
     /// Perception: the simulator's ground truth, or trained models (`--models DIR`).
     #[arg(long, value_enum)]
     perception: Option<Perception>,
-    /// Folder of trained models (`garnet/` and `kcnet/`, as `drape perception train` writes).
+    /// Folder of trained models (`garnet/` and `kcnet/`, as `drape perception train` writes);
+    /// `models/` (the repository's shipped models) by default.
     #[arg(long)]
     models: Option<PathBuf>,
     /// Simulated garment shape.
@@ -300,6 +301,9 @@ fn trace_path(args: &RunArgs) -> PathBuf {
     }
 }
 
+/// The shipped GarNet and KCNet, relative to the working directory (like `strategies/`).
+const DEFAULT_MODELS: &str = "models";
+
 /// Runs `drape run`.
 pub fn run(args: RunArgs, format: Format) -> Exit {
     let perception = match (args.perception, &args.models) {
@@ -331,10 +335,15 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
         }
         _ => {}
     }
-    if perception == Perception::Models && args.models.is_none() {
+    let models = args.models.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_MODELS));
+    if perception == Perception::Models && !models.is_dir() {
         return usage(
             format,
-            "--perception models needs --models DIR (DIR/garnet and DIR/kcnet, as `drape perception train --out` writes)",
+            format!(
+                "--perception models: no model folder {} (give --models DIR with DIR/garnet and DIR/kcnet, as \
+                 `drape perception train --out` writes; the repository ships `{DEFAULT_MODELS}/`)",
+                models.display()
+            ),
         );
     }
     let gates = Gates {
@@ -397,8 +406,8 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
     if args.fine_tune == FineTune::Designed {
         opts.executor.fine_tune_mode = drape_runtime::FineTuneMode::Designed;
     }
-    let mut perceiver: Box<dyn Perceiver> = match (perception, &args.models) {
-        (Perception::Models, Some(dir)) => match drape_runtime::models::ModelPerceiver::load(dir, args.seed) {
+    let mut perceiver: Box<dyn Perceiver> = match perception {
+        Perception::Models => match drape_runtime::models::ModelPerceiver::load(&models, args.seed) {
             Ok(m) => Box::new(m),
             Err(e) => return usage(format, e),
         },
@@ -592,8 +601,8 @@ fn print_human(r: &RunResult, lib: &Library, load: &LoadReport, origin: &str, pa
     if source == Source::Oracle {
         println!(
             "note: shape and configuration are the simulator's ground truth (--perception oracle), not a perception \
-             result; with trained models: `drape run --perception models --models DIR` (DIR/garnet, DIR/kcnet from \
-             `drape perception train --out`)"
+             result; with the trained networks: `drape run --perception models` (the shipped models/, or \
+             --models DIR from `drape perception train --out`)"
         );
     }
 }

@@ -251,3 +251,28 @@ fn run_on_the_robot_needs_the_ros_build() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--features ros"), "{}", stderr(&o));
 }
+
+#[test]
+fn the_shipped_networks_perceive_in_the_default_build() {
+    // `--perception models` takes `models/` (the repository's GarNet and KCNet) and runs them in
+    // pure Rust: the run says where its shape and configuration came from, and binds, refuses or
+    // completes on that evidence alone.
+    let dir = tempfile::tempdir().unwrap();
+    let o = drape(&["run", "--format", "json", "--perception", "models", "--trace", dir.path().to_str().unwrap()]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", text(&o)));
+    assert_eq!(v["perception"], "models", "{v}");
+    let outcome = v["outcome"].as_str().unwrap();
+    match outcome {
+        "completed" | "aborted" => {
+            // Bound to what the networks said: a strategy of the recognised shape.
+            let shape = v["shape"].as_str().unwrap();
+            assert!(v["plan"].as_str().unwrap().starts_with(&format!("{shape}/")), "{v}");
+        }
+        "refused" => assert!(stderr(&o).contains("vote") || stderr(&o).contains("probability"), "{}", text(&o)),
+        other => panic!("outcome {other}: {}", text(&o)),
+    }
+    // A model folder that is not there is a usage error that names it.
+    let o = drape(&["run", "--perception", "models", "--models", "/nonexistent/models"]);
+    assert_eq!(code(&o), 2, "{}", text(&o));
+    assert!(stderr(&o).contains("/nonexistent/models"), "{}", text(&o));
+}
