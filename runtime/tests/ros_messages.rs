@@ -31,6 +31,8 @@ fn generated() -> Vec<(&'static str, String, &'static str)> {
         ),
         ("sensor_msgs/JointState", sensor_msgs::JointState::md5sum(), "3066dcd76a6cfaef579bd0f34173e9fd"),
         ("sensor_msgs/Image", sensor_msgs::Image::md5sum(), "060021388200f6f0f447d0fcd9c64743"),
+        ("sensor_msgs/CameraInfo", sensor_msgs::CameraInfo::md5sum(), "c9a58c1b0b154e0e6da7578cb991d214"),
+        ("sensor_msgs/RegionOfInterest", sensor_msgs::RegionOfInterest::md5sum(), "bdb633039d588fcccb441a4d43ccfe09"),
         ("std_msgs/Header", std_msgs::Header::md5sum(), "2176decaecbce78abc3b96ef049fabed"),
         ("std_msgs/Float64", std_msgs::Float64::md5sum(), "fdb28210bfa9d7c91146260178d9a584"),
         ("std_msgs/String", std_msgs::String::md5sum(), "992ce8a1687cec8c8bd883ec73ca41d1"),
@@ -143,8 +145,15 @@ fn ros_messages_match_debians() {
         assert_eq!(&std::fs::read_to_string(&file).unwrap(), text, "{}", file.display());
     }
     let packages = [("std_msgs", share.join("std_msgs/msg")), ("sensor_msgs", share.join("sensor_msgs/msg"))];
-    let types =
-        ["sensor_msgs/JointState", "sensor_msgs/Image", "std_msgs/Header", "std_msgs/Float64", "std_msgs/String"];
+    let types = [
+        "sensor_msgs/JointState",
+        "sensor_msgs/Image",
+        "sensor_msgs/CameraInfo",
+        "sensor_msgs/RegionOfInterest",
+        "std_msgs/Header",
+        "std_msgs/Float64",
+        "std_msgs/String",
+    ];
     if let Some(sums) = genmsg_md5(&packages, &types) {
         for (t, sum) in types.iter().zip(sums) {
             assert_eq!(ours(t), sum, "{t}");

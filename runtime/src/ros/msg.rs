@@ -12,6 +12,8 @@ rosrust::rosmsg_include!(
     baxter_core_msgs / EndEffectorState,
     sensor_msgs / JointState,
     sensor_msgs / Image,
+    sensor_msgs / CameraInfo,
+    sensor_msgs / RegionOfInterest,
     std_msgs / Float64,
     std_msgs / String
 );
@@ -19,13 +21,15 @@ rosrust::rosmsg_include!(
 /// The definitions, so that editing one rebuilds the generated code (the proc macro reads
 /// the files, but cargo only tracks what the crate includes).
 #[doc(hidden)]
-pub const SOURCES: [(&str, &str); 9] = [
+pub const SOURCES: [(&str, &str); 11] = [
     ("baxter_core_msgs/AssemblyState", include_str!("../../msg/baxter_core_msgs/msg/AssemblyState.msg")),
     ("baxter_core_msgs/JointCommand", include_str!("../../msg/baxter_core_msgs/msg/JointCommand.msg")),
     ("baxter_core_msgs/EndEffectorCommand", include_str!("../../msg/baxter_core_msgs/msg/EndEffectorCommand.msg")),
     ("baxter_core_msgs/EndEffectorState", include_str!("../../msg/baxter_core_msgs/msg/EndEffectorState.msg")),
     ("sensor_msgs/JointState", include_str!("../../msg/sensor_msgs/msg/JointState.msg")),
     ("sensor_msgs/Image", include_str!("../../msg/sensor_msgs/msg/Image.msg")),
+    ("sensor_msgs/CameraInfo", include_str!("../../msg/sensor_msgs/msg/CameraInfo.msg")),
+    ("sensor_msgs/RegionOfInterest", include_str!("../../msg/sensor_msgs/msg/RegionOfInterest.msg")),
     ("std_msgs/Header", include_str!("../../msg/std_msgs/msg/Header.msg")),
     ("std_msgs/Float64", include_str!("../../msg/std_msgs/msg/Float64.msg")),
     ("std_msgs/String", include_str!("../../msg/std_msgs/msg/String.msg")),
