@@ -14,7 +14,7 @@ use drape_compiler::plan::{GripperCommand, PerArm, StartState, Trajectory};
 use drape_core::{Arm, Configuration, Shape};
 use drape_robot::nalgebra::{Isometry3, Translation3};
 use drape_robot::{CameraRole, Robot, Workcell};
-use drape_sim::camera::{Noise, RenderScene, render};
+use drape_sim::camera::{Noise, RenderScene, render_seeded};
 use drape_sim::coverage::Coverage;
 use drape_sim::frames::Frame;
 use drape_sim::physics::Placement;
@@ -202,6 +202,8 @@ pub struct SimBackend {
     /// Pictures taken so far, when recording.
     frames: Option<Vec<Frame>>,
     grasps: Vec<GraspTruth>,
+    /// Substeps run by [`SimBackend::step_at`], for its drop checks.
+    substeps: u64,
 }
 
 /// How often the sim backend checks whether the garment was dropped while it moves, seconds.
@@ -279,6 +281,7 @@ impl SimBackend {
             worst: None,
             frames: None,
             grasps: Vec::new(),
+            substeps: 0,
         })
     }
 
@@ -370,6 +373,54 @@ impl SimBackend {
         Ok(())
     }
 
+    /// The workcell (its cameras and table).
+    pub fn workcell(&self) -> &Workcell {
+        &self.workcell
+    }
+
+    /// The depth cameras' noise model.
+    pub fn noise(&self) -> Noise {
+        self.noise
+    }
+
+    /// One simulator substep with the arms at `joints` (the grippers placed by forward
+    /// kinematics): for a caller that moves the arms itself, like the ROS node of the simulated
+    /// Baxter, instead of handing over whole trajectories. Checks for a drop every 0.1 s, as
+    /// [`RobotBackend::follow`] does.
+    pub fn step_at(&mut self, joints: &PerArm<Joints>) -> Result<(), BackendError> {
+        if self.held {
+            return Err(BackendError::Disconnected("the simulated robot was told to hold; start a new run".into()));
+        }
+        self.place(joints)?;
+        self.world.step().map_err(sim_err)?;
+        self.joints = *joints;
+        self.substeps += 1;
+        let check_every = ((DROP_CHECK_S / self.world.settings().dt()).round() as u64).max(1);
+        if self.substeps.is_multiple_of(check_every) {
+            self.check_drop();
+        }
+        Ok(())
+    }
+
+    /// Closes or opens a gripper now and says what it holds, without letting the world run on:
+    /// the caller's clock runs the fingers' close time ([`RobotBackend::grippers`] does both).
+    pub fn actuate(&mut self, arm: Arm, command: GripperCommand) -> Result<GripperState, BackendError> {
+        let state = match command {
+            GripperCommand::Close => {
+                self.world.close_gripper(arm).map_err(sim_err)?;
+                self.record_grasp(arm);
+                let holds = !self.world.held(arm).is_empty();
+                GripperState { opening: if holds { 0.1 } else { 0.0 }, gripping: holds, moving: false }
+            }
+            GripperCommand::Open => {
+                self.world.open_gripper(arm).map_err(sim_err)?;
+                GripperState { opening: 1.0, gripping: false, moving: false }
+            }
+        };
+        *self.grippers.get_mut(arm) = state;
+        Ok(state)
+    }
+
     /// Renders without noise (for tests and pictures).
     pub fn set_noise(&mut self, noise: Noise) {
         self.noise = noise;
@@ -450,20 +501,7 @@ impl RobotBackend for SimBackend {
         // All fingers move in the same simulator step, then the world runs on once.
         let mut states = Vec::new();
         for &arm in arms {
-            let state = match command {
-                GripperCommand::Close => {
-                    self.world.close_gripper(arm).map_err(sim_err)?;
-                    self.record_grasp(arm);
-                    let holds = !self.world.held(arm).is_empty();
-                    GripperState { opening: if holds { 0.1 } else { 0.0 }, gripping: holds, moving: false }
-                }
-                GripperCommand::Open => {
-                    self.world.open_gripper(arm).map_err(sim_err)?;
-                    GripperState { opening: 1.0, gripping: false, moving: false }
-                }
-            };
-            *self.grippers.get_mut(arm) = state;
-            states.push(state);
+            states.push(self.actuate(arm, command)?);
         }
         self.world.advance(self.world.settings().close_time).map_err(sim_err)?;
         self.check_drop();
@@ -479,7 +517,7 @@ impl RobotBackend for SimBackend {
             .workcell
             .camera(camera)
             .ok_or_else(|| BackendError::Camera { camera, reason: "the workcell has no such camera".into() })?;
-        let image = render(&RenderScene::of_world(&self.world), cam, &self.noise, &mut self.rng);
+        let image = render_seeded(&RenderScene::of_world(&self.world), cam, &self.noise, &mut self.rng);
         Ok(DepthFrame {
             camera,
             time: self.world.time(),

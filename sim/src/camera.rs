@@ -288,6 +288,18 @@ pub fn standard_normal(rng: &mut impl Rng) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
+/// [`render`] with the crate's seeded RNG ([`crate::seeded_rng`]), compiled here: a generic
+/// function is compiled in the crate that calls it, at that crate's optimisation level, and an
+/// unoptimised caller renders ten times slower (too slow for a 10 Hz camera).
+pub fn render_seeded(
+    scene: &RenderScene,
+    camera: &Camera,
+    noise: &Noise,
+    rng: &mut rand_chacha::ChaCha8Rng,
+) -> DepthImage {
+    render(scene, camera, noise, rng)
+}
+
 /// Renders `scene` as `camera` sees it, with `noise` drawn from `rng`.
 pub fn render(scene: &RenderScene, camera: &Camera, noise: &Noise, rng: &mut impl Rng) -> DepthImage {
     let pose = camera.pose();
