@@ -35,9 +35,11 @@ mod config;
 pub mod convert;
 pub mod fake;
 pub mod msg;
+mod node;
 mod status;
 
 pub use backend::{ConnectError, RosBackend};
 pub use config::{ConfigError, DepthTopic, MIN_COMMAND_RATE, RosConfig, SIDE};
 pub use convert::{RobotEnable, joint_names};
+pub use node::{LoopStats, Stopped, camera_info_topic};
 pub use status::{CommandTopic, RobotStatus, TopicStatus, status};
