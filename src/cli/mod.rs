@@ -16,6 +16,7 @@ mod perception;
 mod render;
 mod robot;
 mod run;
+mod serve;
 mod sim;
 mod survey;
 mod trace;

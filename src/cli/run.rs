@@ -269,13 +269,24 @@ pub(super) fn default_strategies() -> Option<PathBuf> {
 }
 
 fn library(args: &RunArgs, target: &Target, format: Format) -> Result<(Library, LoadReport, String), Exit> {
-    if let Some(dir) = &args.plans {
+    load_library(args.plans.as_deref(), args.strategies.as_deref(), target, format)
+}
+
+/// The plans to run: `plans` (one `*.plan.ron` file or a folder of them), else the strategy library
+/// `strategies` (default: the repository's) compiled in-process; with where they came from.
+pub(super) fn load_library(
+    plans: Option<&Path>,
+    strategies: Option<&Path>,
+    target: &Target,
+    format: Format,
+) -> Result<(Library, LoadReport, String), Exit> {
+    if let Some(dir) = plans {
         if !dir.is_dir() {
             // One plan file: unreadable or corrupt is a usage error; one that fails verification
             // (or is stale) is refused before anything is simulated or moved.
             drape_compiler::plan::Plan::load(dir)
                 .map_err(|e| super::fail(format, Exit::Usage, super::plan_error_code(&e), Some(dir), e))?;
-            let (lib, report) = Library::load_files(vec![dir.clone()], target);
+            let (lib, report) = Library::load_files(vec![dir.to_path_buf()], target);
             if let Some(r) = report.rejected.first() {
                 return Err(super::fail(format, Exit::Diagnostics, r.code.as_deref(), Some(dir), &r.reason));
             }
@@ -284,11 +295,21 @@ fn library(args: &RunArgs, target: &Target, format: Format) -> Result<(Library, 
         let (lib, report) = Library::load_dir(dir, target).map_err(|e| usage(format, e))?;
         return Ok((lib, report, format!("plans from {}", dir.display())));
     }
-    let dir = args.strategies.clone().or_else(default_strategies).ok_or_else(|| {
+    let dir = strategies.map(Path::to_path_buf).or_else(default_strategies).ok_or_else(|| {
         usage(format, "no strategy library: run from the drape repository, or give --strategies DIR or --plans DIR")
     })?;
     let (lib, report) = Library::compile(std::slice::from_ref(&dir), target);
     Ok((lib, report, format!("compiled {} in-process", dir.display())))
+}
+
+/// The robot and workcell: `workcell` if given, else the strategy library's `workcell.ron`, else
+/// the repository's.
+pub(super) fn load_target(workcell: Option<&Path>, strategies: Option<&Path>) -> Result<Target, String> {
+    let target = match workcell.map(Path::to_path_buf).or_else(|| strategies.map(|s| s.join("workcell.ron"))) {
+        Some(w) => Target::load(&w),
+        None => Target::default_for_repo(),
+    };
+    target.map_err(|e| e.to_string())
 }
 
 fn trace_path(args: &RunArgs) -> PathBuf {
@@ -353,11 +374,7 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
     if let Err(e) = gates.validate() {
         return usage(format, e);
     }
-    let target = match args.workcell.clone().or_else(|| args.strategies.as_ref().map(|s| s.join("workcell.ron"))) {
-        Some(w) => Target::load(&w),
-        None => Target::default_for_repo(),
-    };
-    let target = match target {
+    let target = match load_target(args.workcell.as_deref(), args.strategies.as_deref()) {
         Ok(t) => t,
         Err(e) => return usage(format, e),
     };

@@ -197,6 +197,11 @@ enum SimCommand {
         #[arg(long)]
         top_png: Option<PathBuf>,
     },
+    /// The simulated Baxter and its depth cameras as a ROS 1 node (joint commands, grippers, joint,
+    /// gripper and robot state, depth images and camera_info on Baxter's and drape's topics), for
+    /// `drape run --backend ros` without the robot; prints a summary (coverage before and after)
+    /// when it stops.
+    Serve(super::serve::ServeArgs),
     /// Execute a gripper script (JSON) on a garment hanging from the right gripper.
     Script {
         /// The script (`drape_sim::baxter::GripperScript` as JSON).
@@ -340,6 +345,7 @@ fn run_command(
             let garment = garment.unwrap_or(GarmentRef::Catalogue(instance));
             Ok(super::run::sim_run(plan, garment, seed, workcell_path.map(Into::into), trace, frames, format))
         }
+        SimCommand::Serve(args) => Ok(super::serve::run(args, workcell_path, format)),
         SimCommand::Survey {
             strategies,
             shape,

@@ -10,6 +10,7 @@
 //! | joint state | `/robot/joint_states` | `sensor_msgs/JointState` (both arms, by joint name) |
 //! | gripper state | `/robot/end_effector/<side>_gripper/state` | `baxter_core_msgs/EndEffectorState` |
 //! | depth | one per camera, configurable | `sensor_msgs/Image`, `16UC1` mm or `32FC1` m |
+//! | camera info | beside each depth topic (`.../camera_info`) | `sensor_msgs/CameraInfo` (published by the simulated Baxter) |
 //!
 //! Trajectories are streamed at [`RosConfig::command_rate`] (100 Hz by default, like Baxter's
 //! own trajectory action server; Baxter drops out of position control below 5 Hz). The message
@@ -18,6 +19,8 @@
 //!
 //! [`status`] listens without moving anything and says whether drape could run now (`drape robot
 //! status`). [`fake`] is a stand-in Baxter node (the `drape-fake-baxter` bin) for tests and dry runs.
+//! [`sim_baxter`] is the simulated Baxter behind the same topics: the cloth simulator, Baxter's
+//! controllers and the two Xtions, for `drape run --backend ros` without the robot (`drape sim serve`).
 //!
 //! ```no_run
 //! use drape_runtime::ros::{RosBackend, RosConfig};
@@ -36,6 +39,7 @@ pub mod convert;
 pub mod fake;
 pub mod msg;
 mod node;
+pub mod sim_baxter;
 mod status;
 
 pub use backend::{ConnectError, RosBackend};
