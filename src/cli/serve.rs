@@ -113,6 +113,9 @@ pub fn run(args: ServeArgs, workcell: Option<&Path>, format: Format) -> Exit {
         end_settle: args.end_settle,
         ..SimBaxterConfig::default()
     };
+    if let Err(e) = config.validate() {
+        return usage(e);
+    }
     eprintln!("preparing {scene} at the start of {id}");
     let opts = RunOptions::default();
     let start = match sim_baxter::prepare_at_start(

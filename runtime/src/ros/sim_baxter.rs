@@ -263,7 +263,13 @@ pub fn camera_info(camera: &Camera, frame_id: &str) -> CameraInfo {
     info
 }
 
-/// Checks the settings; the error names the field.
+impl SimBaxterConfig {
+    /// Checks the settings; the error names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        validate(self)
+    }
+}
+
 fn validate(config: &SimBaxterConfig) -> Result<(), String> {
     let checks = [
         ("rate", config.rate, 1.0, 1000.0),
