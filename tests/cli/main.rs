@@ -12,5 +12,7 @@ mod lsp;
 mod perception;
 mod plans;
 mod robot;
+#[cfg(feature = "ros")]
+mod ros_sim;
 mod run;
 mod sim;

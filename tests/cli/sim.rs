@@ -356,3 +356,11 @@ fn survey_summarises_runs_of_the_library() {
     assert_eq!(code, 2);
     assert!(stderr.contains("workcell.ron"), "{stderr}");
 }
+
+#[cfg(not(feature = "ros"))]
+#[test]
+fn serve_needs_the_ros_build() {
+    let (code, _, err) = drape(&["sim", "serve"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--features ros"), "{err}");
+}

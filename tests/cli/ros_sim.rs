@@ -1,0 +1,267 @@
+//! `drape run --backend ros` end to end over a real roscore, against the simulated Baxter and its
+//! cameras (`drape sim serve`): the garment is flattened over ROS as on the simulator, and the
+//! result is the simulator's for the same scene and seed, within the run's timing noise.
+
+#[path = "../../runtime/tests/ros_support/roscore.rs"]
+mod roscore;
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use roscore::{Roscore, ros_env, roscore_installed};
+use serde_json::Value;
+
+use crate::support::{code, drape, repo, text};
+
+/// The scene: towel #1 hanging in configuration 3, seed 3.
+const SEED: &str = "3";
+
+/// Largest accepted difference between the final coverage over ROS and on the simulator. The
+/// plan's result is chaotic in its timing: delaying its start on the simulator by 10 to 300 ms
+/// moves seed 3's final coverage anywhere between 0.39 and 0.99 (0.67 undelayed; seeds 1, 2, 4, 5
+/// spread alike, seed 1 once to an aborted run), and a run over ROS is delayed at every step by a
+/// few ms to a few hundred (command streams, gripper handshakes, camera frames, computation while
+/// the cloth moves on). Measured over ROS against the simulator: seed 3 +0.04, +0.22, +0.01, -0.15
+/// (four runs), seeds 2, 4, 5 -0.09, -0.06, -0.07, seed 1 +0.58 and -0.25 (once dropped). What is not chaotic is checked tightly below: the
+/// scene, the first fine-tune measurement, the first grasp.
+const COVERAGE_TOLERANCE: f64 = 0.35;
+
+/// A child process killed when the test ends, however it ends.
+struct Killed(Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Waits for `child` to exit (killing it after `limit`) and collects its output.
+fn output_within(mut child: Child, limit: Duration) -> Output {
+    let pipe = |r: Option<Box<dyn Read + Send>>| {
+        std::thread::spawn(move || {
+            let mut buf = Vec::new();
+            if let Some(mut r) = r {
+                let _ = r.read_to_end(&mut buf);
+            }
+            buf
+        })
+    };
+    let out = pipe(child.stdout.take().map(|s| Box::new(s) as Box<dyn Read + Send>));
+    let err = pipe(child.stderr.take().map(|s| Box::new(s) as Box<dyn Read + Send>));
+    let until = Instant::now() + limit;
+    let status = loop {
+        if let Ok(Some(status)) = child.try_wait() {
+            break status;
+        }
+        if Instant::now() > until {
+            let _ = child.kill();
+            break child.wait().expect("the killed child is reaped");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    Output { status, stdout: out.join().unwrap_or_default(), stderr: err.join().unwrap_or_default() }
+}
+
+/// The records of a run trace.
+fn trace_records(path: &std::path::Path) -> Vec<Value> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    text.lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+}
+
+/// The point the fine-tune of `slot` measured, from a trace.
+fn fine_tuned(records: &[Value], slot: u64) -> [f64; 3] {
+    let r = records
+        .iter()
+        .find(|r| r["record"] == "fine_tuned" && r["slot"] == slot)
+        .unwrap_or_else(|| panic!("no fine-tune of slot {slot}"));
+    std::array::from_fn(|i| r["nearest"][i].as_f64().unwrap())
+}
+
+/// The first grasp's ground truth from the simulator's trace note: (arm, flat x, flat y).
+fn first_grasp_note(records: &[Value]) -> (String, f64, f64) {
+    let message = records
+        .iter()
+        .filter_map(|r| r["message"].as_str())
+        .find(|m| m.starts_with("simulator ground truth: the "))
+        .expect("a ground-truth note");
+    // "simulator ground truth: the left gripper caught 4 vertices at flat (0.38, 0.01) m, ..."
+    let arm = message["simulator ground truth: the ".len()..].split(' ').next().unwrap().to_string();
+    let (_, flat) = message.split_once("flat (").unwrap();
+    let (flat, _) = flat.split_once(')').unwrap();
+    let (x, y) = flat.split_once(", ").unwrap();
+    (arm, x.parse().unwrap(), y.parse().unwrap())
+}
+
+fn number(v: &Value, key: &str) -> f64 {
+    v[key].as_f64().unwrap_or_else(|| panic!("no number `{key}` in {v}"))
+}
+
+#[test]
+fn a_run_over_ros_on_the_simulated_baxter_flattens_as_the_simulator_does() {
+    if !roscore_installed() {
+        return;
+    }
+    let started = Instant::now();
+    let scene = ["--shape", "towel", "--configuration", "3", "--instance", "1", "--seed", SEED];
+    let dir = tempfile::tempdir().unwrap();
+
+    // The simulator's own run of the scene first, while nothing else runs (it uses a core).
+    let sim_trace = dir.path().join("sim.jsonl");
+    let sim = drape(
+        &[&["--format", "json", "run", "--backend", "sim"][..], &scene, &["--trace", sim_trace.to_str().unwrap()]]
+            .concat(),
+    );
+    assert_eq!(code(&sim), 0, "{}", text(&sim));
+    let sim: Value = serde_json::from_slice(&sim.stdout).unwrap();
+    assert_eq!(sim["outcome"], "completed", "{sim}");
+
+    let master = Roscore::start();
+    let env = ros_env(&master.uri, master.home.path());
+    let mut node = Killed(
+        Command::new(env!("CARGO_BIN_EXE_drape"))
+            .args([&["--format", "json", "sim", "serve", "--stdin"][..], &scene].concat())
+            .current_dir(repo())
+            .envs(env.clone())
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("drape sim serve starts"),
+    );
+    // Its stderr: echoed, and the `ready` line signalled.
+    let (ready_tx, ready_rx) = mpsc::channel();
+    let stderr = node.0.stderr.take().unwrap();
+    let log = std::thread::spawn(move || {
+        let mut lines = Vec::new();
+        for line in BufReader::new(stderr).lines() {
+            let Ok(line) = line else { break };
+            eprintln!("[sim serve] {line}");
+            if line.starts_with("ready:") {
+                let _ = ready_tx.send(());
+            }
+            lines.push(line);
+        }
+        lines
+    });
+    let stdout = node.0.stdout.take().unwrap();
+    let summary = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = BufReader::new(stdout).read_to_string(&mut s);
+        s
+    });
+    assert!(ready_rx.recv_timeout(Duration::from_secs(120)).is_ok(), "drape sim serve did not get ready");
+
+    // On a loaded machine the Python master can take seconds to answer; Baxter's speed ratio at 1:
+    // the plan's timing is the robot's to follow.
+    let ros_config = dir.path().join("ros.ron");
+    std::fs::write(&ros_config, "(speed_ratio: Some(1.0), master_timeout: 5.0, connect_timeout: 30.0)").unwrap();
+    let ros_trace = dir.path().join("ros.jsonl");
+    let run = Command::new(env!("CARGO_BIN_EXE_drape"))
+        .args(["--format", "json", "run", "--backend", "ros", "--perception", "operator"])
+        .args(["--shape", "towel", "--configuration", "3"])
+        .args(["--ros-config", ros_config.to_str().unwrap(), "--trace", ros_trace.to_str().unwrap()])
+        .current_dir(repo())
+        .envs(env)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("drape run starts");
+    let run = output_within(run, Duration::from_secs(180));
+    assert_eq!(run.status.code(), Some(0), "{}", text(&run));
+    let ros: Value = serde_json::from_slice(&run.stdout).unwrap();
+    assert_eq!((ros["backend"].as_str(), ros["outcome"].as_str()), (Some("ros"), Some("completed")), "{ros}");
+    assert_eq!(ros["plan"], sim["plan"]);
+
+    // Stop the node: it lets the garment settle and says what happened.
+    let stdin = node.0.stdin.as_mut().unwrap();
+    writeln!(stdin, "exit").and_then(|_| stdin.flush()).unwrap();
+    let until = Instant::now() + Duration::from_secs(60);
+    while node.0.try_wait().ok().flatten().is_none() && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let status = node.0.try_wait().ok().flatten().expect("drape sim serve stops on `exit`");
+    let log = log.join().unwrap_or_default();
+    assert!(status.success(), "drape sim serve: {status}\n{}", log.join("\n"));
+    let node: Value = serde_json::from_str(summary.join().unwrap().trim()).unwrap();
+
+    let (before, after) = (number(&node, "coverage_before"), number(&node, "coverage_after"));
+    let (sim_before, sim_after) = (number(&sim, "coverage_before"), number(&sim, "coverage_after"));
+    let c = &node["control"];
+    println!(
+        "towel/3, towel #1, seed {SEED}: over ROS {before:.3} -> {after:.3}, on the simulator {sim_before:.3} -> \
+         {sim_after:.3} (difference {:+.3}); ROS run {:.1} s robot time, {:.1} s total wall",
+        after - sim_after,
+        number(&ros, "duration_s"),
+        started.elapsed().as_secs_f64()
+    );
+    println!(
+        "sim serve: {:.2} Hz control loop ({} Hz asked), real-time factor {:.4}, busy {:.0}%, {} late ticks, slowest \
+         {:.1} ms; {} depth pictures ({} skipped, {:.0} ms each); {} joint and {} gripper commands",
+        number(c, "achieved_hz"),
+        c["rate_hz"],
+        number(c, "real_time_factor"),
+        100.0 * number(c, "busy_fraction"),
+        c["late_ticks"],
+        number(c, "max_tick_ms"),
+        c["depth_frames"],
+        c["depth_skipped"],
+        number(c, "mean_depth_ms"),
+        node["commands"]["joint"],
+        node["commands"]["gripper"]
+    );
+    // The same scene: prepared as the simulator prepares it.
+    assert!((before - sim_before).abs() < 1e-9, "{before} vs {sim_before}");
+    // The cameras over ROS see what the simulator's camera sees: the first fine-tune (the lowest
+    // point of the garment hanging still) measures the same point.
+    let (sim_records, ros_records) = (trace_records(&sim_trace), trace_records(&ros_trace));
+    let (a, b) = (fine_tuned(&ros_records, 0), fine_tuned(&sim_records, 0));
+    let gap = (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt();
+    println!("first fine-tune: over ROS {a:.3?}, on the simulator {b:.3?}: {:.1} cm apart", 100.0 * gap);
+    assert!(gap < 0.02, "over ROS {a:?}, on the simulator {b:?}");
+    // And the grippers catch the cloth as the simulator's do: the first grasp takes the same place.
+    let (arm, x, y) = first_grasp_note(&sim_records);
+    let g = &node["grasps"][0];
+    let (gx, gy) = (g["flat"][0].as_f64().unwrap(), g["flat"][1].as_f64().unwrap());
+    assert_eq!(g["arm"].as_str(), Some(arm.as_str()), "{g}");
+    assert!(((gx - x).powi(2) + (gy - y).powi(2)).sqrt() < 0.03, "over ROS {g}, on the simulator ({x}, {y})");
+    // Flattened over ROS, and as on the simulator.
+    assert!(after > before, "coverage {before} -> {after} over ROS");
+    assert_eq!(node["dropped"], sim["dropped"], "{node}");
+    assert!((after - sim_after).abs() <= COVERAGE_TOLERANCE, "over ROS {after:.3}, on the simulator {sim_after:.3}");
+    assert_eq!(node["grasps"].as_array().map(Vec::len), Some(2), "{node}");
+    assert!(node["commands"]["joint"].as_u64().unwrap_or(0) > 1000, "{node}");
+    // Real time, loosely (the figures above are the measurement; a loaded machine slows the loop).
+    assert!(number(c, "real_time_factor") > 0.8 && number(c, "achieved_hz") > 80.0, "{c}");
+}
+
+/// `drape sim serve` says what is wrong before it prepares anything: bad settings, a pair without
+/// a plan to start from.
+#[test]
+fn serve_refuses_bad_settings_and_pairs_without_a_plan() {
+    let o = drape(&["sim", "serve", "--rate", "0"]);
+    assert_eq!(code(&o), 2, "{}", text(&o));
+    assert!(text(&o).contains("rate = 0 must be between"), "{}", text(&o));
+    let empty = tempfile::tempdir().unwrap();
+    let workcell = repo().join("strategies/workcell.ron");
+    let o = drape(&[
+        "sim",
+        "--workcell",
+        workcell.to_str().unwrap(),
+        "serve",
+        "--strategies",
+        empty.path().to_str().unwrap(),
+        "--shape",
+        "jeans",
+        "--configuration",
+        "9",
+    ]);
+    assert_eq!(code(&o), 2, "{}", text(&o));
+    assert!(
+        text(&o).contains("the start of the plan for jeans/9") && text(&o).contains("there is none"),
+        "{}",
+        text(&o)
+    );
+}
