@@ -168,6 +168,9 @@ pub fn run(args: ServeArgs, workcell: Option<&Path>, format: Format) -> Exit {
 
 #[cfg(feature = "ros")]
 fn print_summary(s: &drape_runtime::ros::sim_baxter::SimSummary, format: Format) -> Exit {
+    if s.control.stopped == drape_runtime::ros::Stopped::MasterLost {
+        eprintln!("the ROS master stopped answering: the simulated Baxter stopped");
+    }
     if format == Format::Json {
         return match serde_json::to_string(s) {
             Ok(line) => {

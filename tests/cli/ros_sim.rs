@@ -120,40 +120,7 @@ fn a_run_over_ros_on_the_simulated_baxter_flattens_as_the_simulator_does() {
 
     let master = Roscore::start();
     let env = ros_env(&master.uri, master.home.path());
-    let mut node = Killed(
-        Command::new(env!("CARGO_BIN_EXE_drape"))
-            .args([&["--format", "json", "sim", "serve", "--stdin"][..], &scene].concat())
-            .current_dir(repo())
-            .envs(env.clone())
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("drape sim serve starts"),
-    );
-    // Its stderr: echoed, and the `ready` line signalled.
-    let (ready_tx, ready_rx) = mpsc::channel();
-    let stderr = node.0.stderr.take().unwrap();
-    let log = std::thread::spawn(move || {
-        let mut lines = Vec::new();
-        for line in BufReader::new(stderr).lines() {
-            let Ok(line) = line else { break };
-            eprintln!("[sim serve] {line}");
-            if line.starts_with("ready:") {
-                let _ = ready_tx.send(());
-            }
-            lines.push(line);
-        }
-        lines
-    });
-    let stdout = node.0.stdout.take().unwrap();
-    let summary = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = BufReader::new(stdout).read_to_string(&mut s);
-        s
-    });
-    assert!(ready_rx.recv_timeout(Duration::from_secs(120)).is_ok(), "drape sim serve did not get ready");
-
+    let mut node = serve(&master, &[&["--stdin"][..], &scene].concat());
     // On a loaded machine the Python master can take seconds to answer; Baxter's speed ratio at 1:
     // the plan's timing is the robot's to follow.
     let ros_config = dir.path().join("ros.ron");
@@ -178,14 +145,7 @@ fn a_run_over_ros_on_the_simulated_baxter_flattens_as_the_simulator_does() {
     // Stop the node: it lets the garment settle and says what happened.
     let stdin = node.0.stdin.as_mut().unwrap();
     writeln!(stdin, "exit").and_then(|_| stdin.flush()).unwrap();
-    let until = Instant::now() + Duration::from_secs(60);
-    while node.0.try_wait().ok().flatten().is_none() && Instant::now() < until {
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let status = node.0.try_wait().ok().flatten().expect("drape sim serve stops on `exit`");
-    let log = log.join().unwrap_or_default();
-    assert!(status.success(), "drape sim serve: {status}\n{}", log.join("\n"));
-    let node: Value = serde_json::from_str(summary.join().unwrap().trim()).unwrap();
+    let node = summary_within(&mut node, Duration::from_secs(60));
 
     let (before, after) = (number(&node, "coverage_before"), number(&node, "coverage_after"));
     let (sim_before, sim_after) = (number(&sim, "coverage_before"), number(&sim, "coverage_after"));
@@ -264,4 +224,77 @@ fn serve_refuses_bad_settings_and_pairs_without_a_plan() {
         "{}",
         text(&o)
     );
+}
+
+/// `drape sim serve` started on `master` with `args` (stdin and stdout piped), once it says it is
+/// ready.
+fn serve(master: &Roscore, args: &[&str]) -> Killed {
+    let mut node = Killed(
+        Command::new(env!("CARGO_BIN_EXE_drape"))
+            .args(["--format", "json", "sim", "serve"])
+            .args(args)
+            .current_dir(repo())
+            .envs(ros_env(&master.uri, master.home.path()))
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("drape sim serve starts"),
+    );
+    // Its stderr: read (so that it never blocks on a full pipe) until it ends, the `ready` line
+    // signalled.
+    let stderr = node.0.stderr.take().unwrap();
+    let (ready_tx, ready_rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let mut said = Vec::new();
+        for line in BufReader::new(stderr).lines() {
+            let Ok(line) = line else { break };
+            if line.starts_with("ready:") {
+                let _ = ready_tx.send(Ok(()));
+            }
+            said.push(line);
+        }
+        let _ = ready_tx.send(Err(said.join("\n")));
+    });
+    match ready_rx.recv_timeout(Duration::from_secs(120)) {
+        Ok(Ok(())) => node,
+        Ok(Err(said)) => panic!("drape sim serve ended before it was ready:\n{said}"),
+        Err(_) => panic!("drape sim serve was not ready within 120 s"),
+    }
+}
+
+/// Its summary once it exits by itself (within `limit`).
+fn summary_within(node: &mut Killed, limit: Duration) -> Value {
+    let until = Instant::now() + limit;
+    let status = loop {
+        if let Ok(Some(status)) = node.0.try_wait() {
+            break status;
+        }
+        assert!(Instant::now() < until, "drape sim serve did not stop within {limit:?}");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(status.success(), "{status}");
+    let mut out = String::new();
+    node.0.stdout.take().unwrap().read_to_string(&mut out).unwrap();
+    serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{out:?}: {e}"))
+}
+
+/// Ctrl-C and a master that goes away stop the node the way `exit` does: with its summary.
+#[test]
+fn serve_stops_with_its_summary_on_ctrl_c_and_when_the_master_goes() {
+    if !roscore_installed() {
+        return;
+    }
+    let mut master = Roscore::start();
+    let mut a = serve(&master, &["--name", "sim_a", "--prefix", "/a", "--master-timeout", "2"]);
+    let mut b = serve(&master, &["--name", "sim_b", "--prefix", "/b", "--master-timeout", "2"]);
+    let sigint = Command::new("kill").args(["-INT", &a.0.id().to_string()]).status().unwrap();
+    assert!(sigint.success());
+    let s = summary_within(&mut a, Duration::from_secs(20));
+    assert_eq!(s["control"]["stopped"], "exit", "{s}");
+    // Nothing commanded it: the garment still hangs (no coverage), as prepared.
+    assert!(number(&s, "coverage_before") > 0.0 && s["physics_s"] == 0.0, "{s}");
+    master.kill_hard();
+    let s = summary_within(&mut b, Duration::from_secs(20));
+    assert_eq!(s["control"]["stopped"], "master_lost", "{s}");
 }
