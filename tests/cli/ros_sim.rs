@@ -23,8 +23,8 @@ const SEED: &str = "3";
 /// moves seed 3's final coverage anywhere between 0.39 and 0.99 (0.67 undelayed; seeds 1, 2, 4, 5
 /// spread alike, seed 1 once to an aborted run), and a run over ROS is delayed at every step by a
 /// few ms to a few hundred (command streams, gripper handshakes, camera frames, computation while
-/// the cloth moves on). Measured over ROS against the simulator: seed 3 +0.04, +0.22, +0.01, -0.15
-/// (four runs), seeds 2, 4, 5 -0.09, -0.06, -0.07, seed 1 +0.58 and -0.25 (once dropped). What is not chaotic is checked tightly below: the
+/// the cloth moves on). Measured over ROS against the simulator: seed 3 +0.04, +0.22, +0.01, -0.15,
+/// +0.21, -0.09, -0.13 (seven runs), seeds 2, 4, 5 -0.09, -0.06, -0.07, seed 1 +0.58 and -0.25 (once dropped). What is not chaotic is checked tightly below: the
 /// scene, the first fine-tune measurement, the first grasp.
 const COVERAGE_TOLERANCE: f64 = 0.35;
 
@@ -111,8 +111,12 @@ fn a_run_over_ros_on_the_simulated_baxter_flattens_as_the_simulator_does() {
     // The simulator's own run of the scene first, while nothing else runs (it uses a core).
     let sim_trace = dir.path().join("sim.jsonl");
     let sim = drape(
-        &[&["--format", "json", "run", "--backend", "sim"][..], &scene, &["--trace", sim_trace.to_str().unwrap()]]
-            .concat(),
+        &[
+            &["--format", "json", "run", "--backend", "sim", "--perception", "oracle"][..],
+            &scene,
+            &["--trace", sim_trace.to_str().unwrap()],
+        ]
+        .concat(),
     );
     assert_eq!(code(&sim), 0, "{}", text(&sim));
     let sim: Value = serde_json::from_slice(&sim.stdout).unwrap();
