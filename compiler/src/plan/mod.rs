@@ -404,7 +404,13 @@ pub enum Feature {
     },
 }
 
-/// Height band of [`Feature::Corner`], as a fraction of the hanging depth.
+/// Height band of [`Feature::Corner`], as a fraction of the hanging depth. A rigid W x L sheet
+/// hung from a corner would put the lowest edge's far end 1/(1 + (L/W)²) of the depth above the
+/// lowest point (24-35% for towels), but a band of half the depth, which takes it for any
+/// proportions, did worse on 60 towel runs (garment seeds 950, run seeds 960-961): the right
+/// gripper on a corner in 23 against 26, flat 9 against 11; of the 7 runs it changed, 6 took a
+/// point 13-24 cm from a corner where this band took one within 2-9 cm. A draped towel does not
+/// hang as a rigid sheet.
 pub const CORNER_BAND: f64 = 0.3;
 
 /// How much each metre of height above the lowest point counts against a [`Feature::Corner`]
