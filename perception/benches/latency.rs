@@ -1,6 +1,7 @@
 //! Inference latency per 256x256 depth frame on the CPU (2 threads by default): GarNet alone,
 //! KCNet alone, both, for several inference paths, with the thesis's sizes (ResNet18 width 64,
-//! 32,768 features). Variants are timed round-robin, so that load from other processes hits them
+//! 32,768 features), tch (libtorch) and tract (pure Rust, what the build without libtorch runs)
+//! side by side, and the shipped models/ on both. Variants are timed round-robin, so that load from other processes hits them
 //! alike; prints the median and the minimum of each. Run with
 //! `cargo bench -p drape-perception --features torch --bench latency`
 //! (`DRAPE_BENCH_THREADS`, `DRAPE_BENCH_RUNS` override threads and runs).
@@ -10,6 +11,7 @@ use std::time::Instant;
 use drape_perception::card::{Architecture, GarNetTarget, Network};
 use drape_perception::model::{GarNetModel, KcNetModel, new_card};
 use drape_perception::nets::{FoldedBackbone, GarNet, KcNet, one_hot};
+use drape_perception::onnx::{OnnxGarNet, OnnxKcNet};
 use drape_perception::preprocess::{DepthBand, DepthFrame, Preprocess};
 use tch::{Device, Kind, Tensor, nn};
 
@@ -68,10 +70,11 @@ fn main() {
     // Separate networks (same sizes) for the model API rows.
     let gvs2 = nn::VarStore::new(Device::Cpu);
     let gnet2 = GarNet::new(&gvs2.root(), &arch);
-    let gm = GarNetModel::from_trained(gvs2, gnet2, new_card(Network::GarNet { target: GarNetTarget::Shape }, arch, p));
+    let mut gm =
+        GarNetModel::from_trained(gvs2, gnet2, new_card(Network::GarNet { target: GarNetTarget::Shape }, arch, p));
     let kvs2 = nn::VarStore::new(Device::Cpu);
     let knet2 = KcNet::new(&kvs2.root(), &arch);
-    let km = KcNetModel::from_trained(kvs2, knet2, new_card(Network::KcNet, arch, p));
+    let mut km = KcNetModel::from_trained(kvs2, knet2, new_card(Network::KcNet, arch, p));
     let gvs3 = nn::VarStore::new(Device::Cpu);
     let gnet3 = GarNet::new(&gvs3.root(), &arch);
     let mut gm16 =
@@ -82,7 +85,52 @@ fn main() {
     gm16.set_inference(Kind::BFloat16, true);
     km16.set_inference(Kind::BFloat16, true);
 
+    let saved = tempfile::tempdir().unwrap();
+    let (gdir, kdir) = (saved.path().join("garnet"), saved.path().join("kcnet"));
+    gm.save(&gdir).unwrap();
+    km.save(&kdir).unwrap();
+    let onnx_garnet = &OnnxGarNet::load(&gdir).unwrap();
+    let onnx_kcnet = &OnnxKcNet::load(&kdir).unwrap();
+
+    // The shipped models (models/, what `drape run --perception models` loads): tch and tract.
+    let models = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models");
+    let shipped = (
+        GarNetModel::load(&models.join("garnet"), Device::Cpu).unwrap(),
+        KcNetModel::load(&models.join("kcnet"), Device::Cpu).unwrap(),
+        OnnxGarNet::load(&models.join("garnet")).unwrap(),
+        OnnxKcNet::load(&models.join("kcnet")).unwrap(),
+    );
+    let small = shipped.2.card().preprocess.apply(&frame, None).unwrap();
+
     let mut rows: Vec<(String, [Job; 3])> = Vec::new();
+    {
+        let (sg, sk, og, ok, small) = (&shipped.0, &shipped.1, &shipped.2, &shipped.3, &small);
+        let side = og.card().architecture.input_size;
+        rows.push((
+            format!("shipped models ({side}x{side}), tch"),
+            [
+                Box::new(move || drop(sg.embed(&[small]).unwrap())),
+                Box::new(move || drop(sk.classify(small, drape_core::Shape::Towel, true).unwrap())),
+                Box::new(move || {
+                    drop(sg.embed(&[small]).unwrap());
+                    drop(sk.classify(small, drape_core::Shape::Towel, true).unwrap());
+                }),
+            ],
+        ));
+        rows.push((
+            format!("shipped models ({side}x{side}), tract"),
+            [
+                Box::new(move || {
+                    std::hint::black_box(og.embed(small).unwrap());
+                }),
+                Box::new(move || drop(ok.classify(small, drape_core::Shape::Towel, true).unwrap())),
+                Box::new(move || {
+                    std::hint::black_box(og.embed(small).unwrap());
+                    drop(ok.classify(small, drape_core::Shape::Towel, true).unwrap());
+                }),
+            ],
+        ));
+    }
     rows.push((
         "eval mode, autograd on".into(),
         [
@@ -147,6 +195,23 @@ fn main() {
                     let input = p.apply(frame, None).unwrap();
                     drop(gm16.embed(&[&input]).unwrap());
                     drop(km16.classify(&input, drape_core::Shape::Towel, true).unwrap());
+                }),
+            ],
+        ));
+        // The pure-Rust path of the build without libtorch (`drape_perception::onnx`, tract on
+        // one thread): the same weights, saved and loaded as a model folder.
+        let (og, ok) = (onnx_garnet, onnx_kcnet);
+        rows.push((
+            "tract (pure Rust, 1 thread), model API".into(),
+            [
+                Box::new(move || {
+                    std::hint::black_box(og.embed(input).unwrap());
+                }),
+                Box::new(move || drop(ok.classify(input, drape_core::Shape::Towel, true).unwrap())),
+                Box::new(move || {
+                    let input = p.apply(frame, None).unwrap();
+                    std::hint::black_box(og.embed(&input).unwrap());
+                    drop(ok.classify(&input, drape_core::Shape::Towel, true).unwrap());
                 }),
             ],
         ));
