@@ -70,11 +70,10 @@ pub struct ServeArgs {
 /// Runs `drape sim serve`.
 #[cfg(feature = "ros")]
 pub fn run(args: ServeArgs, workcell: Option<&Path>, format: Format) -> Exit {
-    use drape_runtime::ros::fake::Switch;
+    use drape_runtime::ros::fake::{Switch, switches_from_stdin};
     use drape_runtime::ros::sim_baxter::{self, SimBaxterConfig};
     use drape_runtime::run::RunOptions;
     use drape_runtime::sim::SimScene;
-    use std::io::BufRead;
 
     let usage = |m: String| super::fail(format, Exit::Usage, None, None, m);
     let garment = args.garment.unwrap_or(GarmentRef::Catalogue(args.instance));
@@ -139,23 +138,7 @@ pub fn run(args: ServeArgs, workcell: Option<&Path>, format: Format) -> Exit {
         eprintln!("warning: Ctrl-C will kill the node without a summary: {e}");
     }
     if args.stdin {
-        std::thread::spawn(move || {
-            for line in std::io::stdin().lock().lines() {
-                let Ok(line) = line else { break };
-                if line.trim().is_empty() {
-                    continue;
-                }
-                match Switch::parse(&line) {
-                    Ok(s) => {
-                        if tx.send(s).is_err() {
-                            return;
-                        }
-                    }
-                    Err(e) => eprintln!("warning: {e}"),
-                }
-            }
-            let _ = tx.send(Switch::Exit);
-        });
+        switches_from_stdin(tx, |e| eprintln!("warning: {e}"));
     }
     let master = std::env::var("ROS_MASTER_URI").unwrap_or_else(|_| "http://localhost:11311/".into());
     let ready = || eprintln!("ready: the simulated Baxter serves {id} on {master}");

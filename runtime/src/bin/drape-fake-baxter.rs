@@ -5,12 +5,12 @@
 //! ```
 
 use drape_robot::Joints;
-use std::io::{BufRead, Write};
+use std::io::Write;
 use std::process::ExitCode;
 
 use clap::Parser;
 use drape_compiler::plan::PerArm;
-use drape_runtime::ros::fake::{self, FakeConfig, FakeDepth, Switch};
+use drape_runtime::ros::fake::{self, FakeConfig, FakeDepth};
 
 /// A fake Baxter: mirrors joint commands into /robot/joint_states, answers gripper commands,
 /// publishes depth images. Switches (`freeze`, `resume`, `object present|absent`, `disable`, `estop`, `enable`, `exit`) come
@@ -94,23 +94,7 @@ fn main() -> ExitCode {
     }
     let (tx, rx) = std::sync::mpsc::channel();
     if args.stdin {
-        std::thread::spawn(move || {
-            for line in std::io::stdin().lock().lines() {
-                let Ok(line) = line else { break };
-                if line.trim().is_empty() {
-                    continue;
-                }
-                match Switch::parse(&line) {
-                    Ok(s) => {
-                        if tx.send(s).is_err() {
-                            return;
-                        }
-                    }
-                    Err(e) => eprintln!("drape-fake-baxter: {e}"),
-                }
-            }
-            let _ = tx.send(Switch::Exit);
-        });
+        fake::switches_from_stdin(tx, |e| eprintln!("drape-fake-baxter: {e}"));
     } else {
         // Keep the channel open for the life of the process: switches then come from ROS only.
         std::mem::forget(tx);

@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 use super::RosConfig;
 use super::msg::sensor_msgs::Image;
 use super::node::{self, Body, DepthJob, DepthOut, GripperSim, Model, Motion, NodeConfig};
-pub use super::node::{BAXTER_VELOCITY_LIMITS, Received, Switch};
+pub use super::node::{BAXTER_VELOCITY_LIMITS, Received, Switch, switches_from_stdin};
 
 /// How the fake behaves.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -67,6 +67,30 @@ impl Switch {
     }
 }
 
+/// Reads switches from standard input, one per line, on a thread of its own, and sends them to
+/// the node; a line that is not a switch goes to `warn`. The end of the input sends
+/// [`Switch::Exit`]; the thread ends there, or when the node has gone.
+pub fn switches_from_stdin(tx: Sender<Switch>, warn: impl Fn(&str) + Send + 'static) {
+    use std::io::BufRead;
+    std::thread::spawn(move || {
+        for line in std::io::stdin().lock().lines() {
+            let Ok(line) = line else { break };
+            if line.trim().is_empty() {
+                continue;
+            }
+            match Switch::parse(&line) {
+                Ok(s) => {
+                    if tx.send(s).is_err() {
+                        return;
+                    }
+                }
+                Err(e) => warn(&e),
+            }
+        }
+        let _ = tx.send(Switch::Exit);
+    });
+}
+
 /// A command the node received, as reported to the caller (the fake's bin prints them as JSON
 /// lines).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
