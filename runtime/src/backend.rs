@@ -127,6 +127,18 @@ pub enum BackendError {
     },
 }
 
+/// Where a simulated garment really is (simulator ground truth, never a robot's): for authors who
+/// measure how well a fine-tune feature finds what it looks for (`drape sim run --clouds`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GarmentTruth {
+    /// Every vertex of the garment mesh, metres, robot base frame.
+    pub vertices: Vec<[f64; 3]>,
+    /// The same vertices on the flat garment, metres from its bounding box's lower-left corner.
+    pub flat: Vec<[f64; 2]>,
+    /// The flat garment's bounding box (width, height), metres.
+    pub flat_size: [f64; 2],
+}
+
 /// A robot the executor can drive.
 pub trait RobotBackend {
     /// `"sim"`, `"ros"`, `"csv"`, ...
@@ -177,4 +189,9 @@ pub trait RobotBackend {
     /// backend may record what the step did (the simulator takes a top-view picture). Nothing by
     /// default.
     fn step_finished(&mut self, _step: usize, _label: &str) {}
+
+    /// Where the garment really is now: only a simulator knows; `None` by default.
+    fn garment_truth(&self) -> Option<GarmentTruth> {
+        None
+    }
 }

@@ -15,6 +15,7 @@
 
 use drape_robot::Joints;
 use std::collections::HashMap;
+use std::path::PathBuf;
 
 use drape_compiler::plan::{Action, GripperCommand, Motion, PerArm, Plan, Trajectory, Waypoint};
 use drape_compiler::{BackendOptions, VerifiedPlan};
@@ -181,6 +182,8 @@ pub struct Executor<'a> {
     report: Execution,
     first_time: Option<f64>,
     last_time: f64,
+    /// Where measured fine-tunes' clouds go ([`Executor::with_clouds`]).
+    clouds: Option<PathBuf>,
 }
 
 impl<'a> Executor<'a> {
@@ -213,7 +216,15 @@ impl<'a> Executor<'a> {
             },
             first_time: None,
             last_time: 0.0,
+            clouds: None,
         }
+    }
+
+    /// Writes each measured fine-tune's cloud, pick and (in the simulator) the garment's true
+    /// position into `dir` as `step-NNN.json` ([`finetune::FineTuneCloud`]).
+    pub fn with_clouds(mut self, dir: PathBuf) -> Executor<'a> {
+        self.clouds = Some(dir);
+        self
     }
 
     /// Executes the whole plan, tracing every command and state; on a failure the backend holds
@@ -569,7 +580,28 @@ impl<'a> Executor<'a> {
                 } else {
                     let holder = self.plan_holds_other(step, slot.arm).then(|| at(other));
                     let (p, c) = finetune::pick(slot, &garment, cloud.len(), holder).map_err(fail)?;
-                    (p, c, finetune::other_corner(slot, &garment, holder, p))
+                    let other_corner = finetune::other_corner(slot, &garment, holder, p);
+                    if let Some(dir) = &self.clouds {
+                        let record = finetune::FineTuneCloud {
+                            step,
+                            slot: slot_id,
+                            arm: slot.arm,
+                            feature: slot.feature.describe(),
+                            designed: slot.designed,
+                            search: slot.search.half_extents(),
+                            holder,
+                            picked: p,
+                            other_corner: other_corner.map(|o| o.0),
+                            garment: garment.clone(),
+                            truth: backend.garment_truth(),
+                        };
+                        let message = match record.write_into(dir) {
+                            Ok(path) => format!("fine-tune slot {slot_id}: its cloud is in {}", path.display()),
+                            Err(e) => format!("fine-tune slot {slot_id}: its cloud was not written: {e}"),
+                        };
+                        trace.write(Record::Note { step: Some(step), message })?;
+                    }
+                    (p, c, other_corner)
                 };
                 (c, nearest, cloud.len(), garment.len(), other_corner)
             }

@@ -15,7 +15,7 @@ use drape_robot::Camera;
 use drape_robot::nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
-use crate::backend::DepthFrame;
+use crate::backend::{DepthFrame, GarmentTruth};
 
 /// How the garment's points are told apart from everything else in a depth frame.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -198,6 +198,47 @@ pub fn garment_points_in(
 
 fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt()
+}
+
+/// One measured fine-tune as the camera saw it, for authors measuring a feature offline
+/// (`drape sim run --clouds`, `drape sim survey --clouds`): the garment points the feature chose
+/// from, what it chose, and, in the simulator, where the garment really was.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FineTuneCloud {
+    /// The plan step.
+    pub step: usize,
+    /// The fine-tune slot.
+    pub slot: usize,
+    /// The arm that grasps.
+    pub arm: Arm,
+    /// The feature as a strategy writes it (`lowest`, `corner`, ...).
+    pub feature: String,
+    /// The designed point, metres, robot base frame.
+    pub designed: [f64; 3],
+    /// Half extents of the search region around the designed point, metres.
+    pub search: [f64; 3],
+    /// The other gripper, where it holds the garment (the corner feature measures from it).
+    pub holder: Option<[f64; 3]>,
+    /// The point the feature picked (before the slot's offset).
+    pub picked: [f64; 3],
+    /// For a corner: the far end of the other lower edge, taken if the first cannot be grasped.
+    pub other_corner: Option<[f64; 3]>,
+    /// The garment's points in the region of interest, segmented from the depth frame.
+    pub garment: Vec<[f64; 3]>,
+    /// Where the garment's mesh really was (simulator only).
+    pub truth: Option<GarmentTruth>,
+}
+
+impl FineTuneCloud {
+    /// Writes the record atomically as `dir/step-NNN.json` (making `dir`) and returns the path.
+    pub fn write_into(&self, dir: &std::path::Path) -> std::io::Result<std::path::PathBuf> {
+        let path = dir.join(format!("step-{:03}.json", self.step));
+        let at = |e: std::io::Error| std::io::Error::new(e.kind(), format!("{}: {e}", path.display()));
+        std::fs::create_dir_all(dir).map_err(at)?;
+        let json = serde_json::to_vec(self).map_err(std::io::Error::other)?;
+        drape_core::write_atomic(&path, &json).map_err(at)?;
+        Ok(path)
+    }
 }
 
 /// Whether `p` lies in the slot's search region around its designed point.
@@ -413,5 +454,37 @@ mod tests {
         let (picked, _) = pick(&slot, &sheet, sheet.len(), Some(holder)).unwrap();
         assert!(dist(&picked, &d) <= 0.02, "picked {picked:?}, corner {d:?}");
         assert!(in_search(&slot, &picked));
+    }
+
+    #[test]
+    fn a_fine_tune_cloud_is_written_whole_or_not_at_all() {
+        let cloud = FineTuneCloud {
+            step: 7,
+            slot: 1,
+            arm: Arm::Right,
+            feature: "corner".into(),
+            designed: [0.6, 0.15, 0.1],
+            search: [0.25, 0.3, 0.285],
+            holder: Some([0.6, 0.2, 0.7]),
+            picked: [0.6, 0.1, 0.05],
+            other_corner: None,
+            garment: vec![[0.6, 0.1, 0.05], [0.61, 0.12, 0.06]],
+            truth: Some(GarmentTruth {
+                vertices: vec![[0.6, 0.1, 0.05]],
+                flat: vec![[0.0, 0.0]],
+                flat_size: [0.4, 0.6],
+            }),
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let path = cloud.write_into(&dir.path().join("run.clouds")).unwrap();
+        assert_eq!(path.file_name().unwrap(), "step-007.json");
+        let back: FineTuneCloud = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+        assert_eq!(back, cloud);
+        // A folder that cannot be made: an error that names the file, and nothing half written.
+        let blocked = dir.path().join("file");
+        std::fs::write(&blocked, b"x").unwrap();
+        let e = cloud.write_into(&blocked).unwrap_err();
+        assert!(e.to_string().contains("step-007.json"), "{e}");
+        assert_eq!(std::fs::read(&blocked).unwrap(), b"x");
     }
 }

@@ -39,6 +39,10 @@ pub struct RunOptions {
     /// robot is ready for it, and send nothing (outcome `dry-run`).
     #[serde(default)]
     pub dry_run: bool,
+    /// Simulator: write each measured fine-tune's cloud with the garment's true position beside
+    /// the trace, in `<trace>.clouds/` ([`crate::finetune::FineTuneCloud`]).
+    #[serde(default)]
+    pub clouds: bool,
 }
 
 impl Default for RunOptions {
@@ -51,6 +55,7 @@ impl Default for RunOptions {
             end_settle: 2.0,
             frames: false,
             dry_run: false,
+            clouds: false,
         }
     }
 }
@@ -318,7 +323,11 @@ pub fn run_sim(
     if opts.frames {
         backend.record_frames();
     }
-    let execution = Executor::new(plan, robot, workcell, opts.executor).run(&mut backend, &mut trace);
+    let mut executor = Executor::new(plan, robot, workcell, opts.executor);
+    if opts.clouds {
+        executor = executor.with_clouds(trace.path().with_extension("clouds"));
+    }
+    let execution = executor.run(&mut backend, &mut trace);
     if let Outcome::Aborted { step, .. } = &execution.outcome {
         backend.frame(&match step {
             Some(s) => format!("stopped in step {s}"),

@@ -22,7 +22,7 @@ use drape_sim::scene::{SceneOptions, drop_crumpled, grasp_and_hang, job_rng};
 use drape_sim::{GarmentRef, GarmentSpec, Segments, SimError, World};
 use serde::{Deserialize, Serialize};
 
-use crate::backend::{BackendError, DepthFrame, GripperState, RobotBackend, RobotState, Tolerances};
+use crate::backend::{BackendError, DepthFrame, GarmentTruth, GripperState, RobotBackend, RobotState, Tolerances};
 
 /// A simulated garment hanging in its known configuration, and how it got there.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -531,5 +531,10 @@ impl RobotBackend for SimBackend {
         // Kinematic grippers stay where they are; refuse any further motion.
         self.held = true;
         Ok(())
+    }
+
+    fn garment_truth(&self) -> Option<GarmentTruth> {
+        let g = self.world.garment();
+        Some(GarmentTruth { vertices: self.world.positions_f64(), flat: g.flat().to_vec(), flat_size: g.flat_size() })
     }
 }

@@ -118,6 +118,11 @@ pub struct RunArgs {
     /// `run.gif`.
     #[arg(long)]
     frames: Option<PathBuf>,
+    /// Simulator: write each measured fine-tune's segmented cloud, the point its feature picked
+    /// and where the simulated garment really was, as JSON beside the trace:
+    /// `<trace>.clouds/step-NNN.json` (for measuring a feature offline).
+    #[arg(long)]
+    clouds: bool,
 }
 
 impl RunArgs {
@@ -231,7 +236,7 @@ pub(crate) fn sim_run(
     seed: u64,
     workcell: Option<PathBuf>,
     trace: Option<PathBuf>,
-    frames: Option<PathBuf>,
+    (frames, clouds): (Option<PathBuf>, bool),
     format: Format,
 ) -> Exit {
     let id = match drape_compiler::plan::Plan::load(&plan) {
@@ -260,6 +265,7 @@ pub(crate) fn sim_run(
         dry_run: false,
         out: None,
         frames,
+        clouds,
     };
     run(args, format)
 }
@@ -354,6 +360,12 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
         (Backend::Sim | Backend::Csv, _) if args.dry_run => {
             return usage(format, "--dry-run is for `--backend ros`: on the simulator nothing real moves anyway");
         }
+        (Backend::Ros | Backend::Csv, _) if args.clouds => {
+            return usage(
+                format,
+                "--clouds is for `--backend sim`: only the simulator knows where the garment really is",
+            );
+        }
         _ => {}
     }
     let models = args.models.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_MODELS));
@@ -419,7 +431,7 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
         return usage(format, e);
     }
     let scene = SimScene { shape: args.shape, garment, configuration: args.configuration, seed: args.seed, lift_arm };
-    let mut opts = RunOptions { gates, frames: args.frames.is_some(), ..RunOptions::default() };
+    let mut opts = RunOptions { gates, frames: args.frames.is_some(), clouds: args.clouds, ..RunOptions::default() };
     if args.fine_tune == FineTune::Designed {
         opts.executor.fine_tune_mode = drape_runtime::FineTuneMode::Designed;
     }
@@ -445,6 +457,10 @@ pub fn run(args: RunArgs, format: Format) -> Exit {
     if let (Some(w), Some(dir)) = (&written, &args.frames) {
         let sheet = w.sheet.as_ref().map_or(String::new(), |p| format!(", {}", p.display()));
         eprintln!("frames: {} pictures in {}{sheet}", w.frames.len(), dir.display());
+    }
+    let clouds = path.with_extension("clouds");
+    if args.clouds && clouds.is_dir() {
+        eprintln!("clouds: {}", clouds.display());
     }
     exit
 }

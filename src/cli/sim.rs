@@ -46,6 +46,11 @@ enum SimCommand {
         /// start, each step, settled), `contact-sheet.png` and `run.gif`.
         #[arg(long)]
         frames: Option<PathBuf>,
+        /// Write each measured fine-tune's segmented cloud, the point its feature picked and where
+        /// the simulated garment really was, as JSON beside the trace: `<trace>.clouds/step-NNN.json`
+        /// (for measuring a feature offline).
+        #[arg(long)]
+        clouds: bool,
     },
     /// Every strategy of a library on simulated garments (catalogue instances or garments drawn at
     /// random from seeds, x run seeds; the simulator's ground truth as perception), in parallel:
@@ -87,6 +92,11 @@ enum SimCommand {
         /// No progress bar: one line per run on stderr (also when stderr is not a terminal).
         #[arg(long)]
         quiet: bool,
+        /// Write each measured fine-tune's segmented cloud, the point its feature picked and where
+        /// the simulated garment really was, as JSON beside each run's trace: `<trace>.clouds/step-NNN.json`
+        /// (for measuring a feature offline).
+        #[arg(long)]
+        clouds: bool,
     },
     /// The ten grasp segments of a shape on the flat garment (thesis Fig. 6.4).
     Segments {
@@ -341,9 +351,9 @@ fn run_command(
     let json = format == Format::Json;
     match command {
         // The plan's workcell is the one it was compiled against, found as `drape run` finds it.
-        SimCommand::Run { plan, instance, garment, seed, trace, frames } => {
+        SimCommand::Run { plan, instance, garment, seed, trace, frames, clouds } => {
             let garment = garment.unwrap_or(GarmentRef::Catalogue(instance));
-            Ok(super::run::sim_run(plan, garment, seed, workcell_path.map(Into::into), trace, frames, format))
+            Ok(super::run::sim_run(plan, garment, seed, workcell_path.map(Into::into), trace, (frames, clouds), format))
         }
         SimCommand::Serve(args) => Ok(super::serve::run(args, workcell_path, format)),
         SimCommand::Survey {
@@ -358,6 +368,7 @@ fn run_command(
             traces,
             threads,
             quiet,
+            clouds,
         } => {
             let garments = if instances.is_empty() {
                 garments
@@ -375,6 +386,7 @@ fn run_command(
                 traces,
                 threads,
                 quiet,
+                clouds,
             };
             Ok(super::survey::survey(opts, format))
         }

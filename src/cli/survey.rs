@@ -35,6 +35,8 @@ pub struct SurveyArgs {
     pub threads: usize,
     /// No progress bar (one line per run instead).
     pub quiet: bool,
+    /// Write each run's fine-tune clouds beside its trace.
+    pub clouds: bool,
 }
 
 fn usage(message: impl std::fmt::Display) -> Exit {
@@ -97,7 +99,7 @@ pub fn survey(args: SurveyArgs, format: Format) -> Exit {
         seeds: args.seeds,
         seed: args.seed,
         traces: args.traces.clone().unwrap_or_else(|| std::env::temp_dir().join("drape-survey")),
-        run: RunOptions::default(),
+        run: RunOptions { clouds: args.clouds, ..RunOptions::default() },
         threads: args.threads,
     };
     let total = opts.strategies.len() * opts.garments.len() * opts.seeds as usize;

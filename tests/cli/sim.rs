@@ -131,6 +131,7 @@ fn sim_run_executes_a_compiled_plan_and_reports_coverage() {
         trace.to_str().unwrap(),
         "--frames",
         frames.to_str().unwrap(),
+        "--clouds",
         "--format",
         "json",
     ]);
@@ -154,6 +155,29 @@ fn sim_run_executes_a_compiled_plan_and_reports_coverage() {
     }
     assert!(names.iter().any(|n| n.ends_with("-settled.png")), "{names:?}");
     assert!(stderr.contains("frames: "), "{stderr}");
+    // The clouds beside the trace: one per measured fine-tune, each with the point its feature
+    // picked among the garment points and the simulator's truth; the trace says where each went.
+    let clouds = dir.path().join("run.clouds");
+    let mut names: Vec<String> =
+        std::fs::read_dir(&clouds).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    names.sort();
+    assert!(!names.is_empty() && names.iter().all(|n| n.starts_with("step-") && n.ends_with(".json")), "{names:?}");
+    let text = std::fs::read_to_string(&trace).unwrap();
+    for name in &names {
+        let c: serde_json::Value = serde_json::from_slice(&std::fs::read(clouds.join(name)).unwrap()).unwrap();
+        let garment = c["garment"].as_array().unwrap();
+        assert!(garment.len() > 100, "{name}: {} garment points", garment.len());
+        assert!(garment.contains(&c["picked"]), "{name}: the pick is one of the garment points");
+        assert!(["lowest", "corner"].contains(&c["feature"].as_str().unwrap()), "{name}: {}", c["feature"]);
+        let truth = &c["truth"];
+        assert_eq!(truth["vertices"].as_array().unwrap().len(), truth["flat"].as_array().unwrap().len());
+        assert!(text.contains(&format!("its cloud is in {}", clouds.join(name).display())), "{name}");
+    }
+    assert!(stderr.contains("clouds: "), "{stderr}");
+    // Only the simulator knows where the garment is.
+    let (code, _, stderr) = drape(&["run", "--backend", "csv", "--shape", "towel", "--configuration", "3", "--clouds"]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("--clouds is for `--backend sim`"), "{stderr}");
     // A plan that is not there is a usage error, not a panic.
     let (code, _, stderr) = drape(&["sim", "run", dir.path().join("none.plan.ron").to_str().unwrap()]);
     assert_eq!(code, 2, "{stderr}");
