@@ -6,7 +6,9 @@
 //! - `lowest`: picks within 5 cm of a corner of the flat garment;
 //! - `corner` (the held gripper on a corner): picks within 5 cm of a corner next to the held one
 //!   (the two ends of one edge), and the ceiling: clouds with a point within 5 cm of such a corner
-//!   inside the search region, which a perfect rule on that cloud could pick.
+//!   inside the search region, which a perfect rule on that cloud could pick;
+//! - the runs (their traces beside the clouds) by whether their corner pick hit: how many ended
+//!   flat (completed, coverage >= 90%) and their median final coverage.
 //!
 //! `cargo run --release -p drape-runtime --example feature_reach -- FOLDER...` (a survey's traces
 //! folder, or any folder holding `.clouds` folders).
@@ -14,6 +16,7 @@
 use std::path::{Path, PathBuf};
 
 use drape_runtime::finetune::FineTuneCloud;
+use drape_runtime::survey::FLAT;
 
 /// A grasp this close to a corner's vertex holds the corner.
 const NEAR: f64 = 0.05;
@@ -45,6 +48,33 @@ struct Tally {
     ceiling: usize,
 }
 
+/// How the runs ended (completed or not, final coverage), those whose corner pick hit and those
+/// whose pick missed.
+#[derive(Default)]
+struct Outcomes {
+    hit: Vec<(bool, f64)>,
+    missed: Vec<(bool, f64)>,
+}
+
+/// How a run ended, from its trace beside `clouds` (`run.clouds` -> `run.jsonl`).
+fn ending(clouds: &Path) -> Result<(bool, f64), Box<dyn std::error::Error>> {
+    let path = clouds.with_extension("jsonl");
+    let s = drape_runtime::read_trace(&path)?.summary(&path);
+    Ok((s.outcome == "completed", s.coverage.map_or(0.0, |c| c[1])))
+}
+
+fn describe(runs: &[(bool, f64)]) -> String {
+    let mut v: Vec<f64> = runs.iter().map(|r| r.1).collect();
+    v.sort_by(f64::total_cmp);
+    let median = match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => (v[n / 2 - 1] + v[n / 2]) / 2.0,
+    };
+    let flat = runs.iter().filter(|(completed, c)| *completed && *c >= FLAT).count();
+    format!("{} runs, {flat} flat, median final coverage {:.0}%", v.len(), 100.0 * median)
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dirs: Vec<PathBuf> = std::env::args().skip(1).map(PathBuf::from).collect();
     if dirs.is_empty() {
@@ -54,7 +84,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for d in &dirs {
         clouds_in(d, &mut files).map_err(|e| format!("{}: {e}", d.display()))?;
     }
-    let (mut lowest, mut corner) = (Tally::default(), Tally::default());
+    let (mut lowest, mut corner, mut runs) = (Tally::default(), Tally::default(), Outcomes::default());
     for f in &files {
         let text = std::fs::read(f)?;
         let c: FineTuneCloud = serde_json::from_slice(&text).map_err(|e| format!("{}: {e}", f.display()))?;
@@ -86,7 +116,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 let Some(held) = (0..4).find(|&k| dist(&corners[k], &holder) < NEAR) else { continue };
                 corner.held_on_corner += 1;
                 let next = [corners[(held + 1) % 4], corners[(held + 3) % 4]];
-                corner.hits += usize::from(next.iter().any(|k| dist(k, &c.picked) < NEAR));
+                let hit = next.iter().any(|k| dist(k, &c.picked) < NEAR);
+                corner.hits += usize::from(hit);
+                let after = ending(f.parent().expect("a cloud lies in a .clouds folder"))?;
+                if hit {
+                    runs.hit.push(after)
+                } else {
+                    runs.missed.push(after)
+                }
                 let in_search = |p: &[f64; 3]| (0..3).all(|i| (p[i] - c.designed[i]).abs() <= c.search[i]);
                 corner.ceiling += usize::from(
                     c.garment.iter().filter(|p| in_search(p)).any(|p| next.iter().any(|k| dist(k, p) < NEAR)),
@@ -114,5 +151,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         corner.ceiling,
         pct(corner.ceiling, corner.held_on_corner)
     );
+    println!("runs whose corner pick hit: {}", describe(&runs.hit));
+    println!("runs whose corner pick missed: {}", describe(&runs.missed));
     Ok(())
 }
