@@ -67,7 +67,7 @@ fn describe(runs: &[(bool, f64)]) -> String {
     let mut v: Vec<f64> = runs.iter().map(|r| r.1).collect();
     v.sort_by(f64::total_cmp);
     let median = match v.len() {
-        0 => f64::NAN,
+        0 => return "no runs".into(),
         n if n % 2 == 1 => v[n / 2],
         n => (v[n / 2 - 1] + v[n / 2]) / 2.0,
     };
