@@ -3,7 +3,7 @@
 use drape_compiler::ir::{Action, Correction, Orientation, TableEdge};
 use drape_compiler::{MemoryLoader, Options, Report, check, check_with};
 use drape_core::Arm;
-use drape_grammar::diagnostics::Code;
+use drape_grammar::diagnostics::{Code, Data};
 
 const PRELUDE: &str = "pose lift = (55 cm, 1 cm, 40 cm) pointing down
 home left = (75 cm, 60 cm, 5 cm) pointing down
@@ -266,7 +266,15 @@ fn stretch_rules() {
         )])
     };
     assert!(body("stretch to 70 cm along y").diagnostics.is_empty());
-    assert_eq!(codes(&body("stretch to 90 cm along y")), [Code::OverStretch]);
+    let over = body("stretch to 90 cm along y");
+    assert_eq!(codes(&over), [Code::OverStretch]);
+    // The figures behind the message, typed: 90 cm apart against the towel's 80 cm.
+    match &over.diagnostics[0].data {
+        Some(Data::GripperSeparation { separation_mm, limit_mm }) => {
+            assert!((separation_mm - 900.0).abs() < 1e-6 && (limit_mm - 800.0).abs() < 1e-6, "{over:?}")
+        }
+        other => panic!("E0310 carries the separation and its limit, not {other:?}"),
+    }
     assert_eq!(codes(&body("stretch to 50 cm along y")), [Code::StretchInward]);
     assert_eq!(codes(&body("stretch to 70 cm along x")), [Code::StretchAmbiguous]);
     assert_eq!(codes(&body("stretch by 0 cm along y")), [Code::InvalidValue]);

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use drape_compiler::thesis_csv::{self, Direction, JITTER_M, JITTER_RAD, Row};
 use drape_compiler::{MemoryLoader, Options, Target, check_with, lower_strategy};
 use drape_core::{Arm, Configuration, Pose, Shape};
-use drape_grammar::diagnostics::{Code, FileId};
+use drape_grammar::diagnostics::{Code, Data, Diagnostic, FileId};
 
 fn shared() -> Option<PathBuf> {
     let dir = std::env::var_os("DRAPE_SHARED")
@@ -16,17 +16,24 @@ fn shared() -> Option<PathBuf> {
 }
 
 /// Front end + lowering of one strategy text; the draft plan (whatever the errors) and codes.
-fn lower(text: &str, id: &str) -> (drape_compiler::plan::Plan, Vec<(Code, String)>) {
+fn lower(text: &str, id: &str) -> (drape_compiler::plan::Plan, Vec<Diagnostic>) {
     let mut files = MemoryLoader::new();
     files.insert(format!("lib/{id}.drape"), text);
     let target = Target::builtin();
     let options = Options { workcell: Some(target.workcell.clone()), ..Options::default() };
     let report = check_with(&files, &[PathBuf::from("lib")], &options);
-    let mut found: Vec<(Code, String)> = report.diagnostics.iter().map(|d| (d.code, d.message.clone())).collect();
+    let mut found = report.diagnostics.clone();
     let strategy = report.strategies.first().unwrap_or_else(|| panic!("{id} passes the front end: {found:?}"));
     let l = lower_strategy(strategy, &report, &target, &options.backend);
-    found.extend(l.diagnostics.iter().map(|d| (d.code, d.message.clone())));
+    found.extend(l.diagnostics.iter().cloned());
     (l.draft, found)
+}
+
+/// A collision (`E0403`) whose measured contacts include the table, read from its typed payload.
+fn hits_the_table(d: &Diagnostic) -> bool {
+    d.code == Code::Collision
+        && matches!(&d.data, Some(Data::Collision { contacts, .. })
+            if contacts.iter().any(|c| (c.a.contains("table") || c.b.contains("table")) && c.depth_mm > 0.0))
 }
 
 fn same_pose(a: &Pose, b: &Pose) -> (f64, f64) {
@@ -75,7 +82,7 @@ fn the_authors_strategies_import_check_and_round_trip() {
             assert!(all.plans.is_empty(), "a strategy with a front-end error is never planned");
             assert!(all.report.diagnostics.iter().any(|d| d.code == Code::GarmentDropped));
             assert!(
-                all.report.diagnostics.iter().any(|d| d.code == Code::Collision && d.message.contains("table")),
+                all.report.diagnostics.iter().any(hits_the_table),
                 "{:?}",
                 all.report.diagnostics.iter().map(|d| (d.code.id(), &d.message)).collect::<Vec<_>>()
             );
@@ -91,22 +98,22 @@ fn the_authors_strategies_import_check_and_round_trip() {
                 lowered = lowered.replace(&written, &format!("{:.8} cm)", top * 100.0));
             }
             let (draft, found) = lower(&lowered, &id);
-            for (code, m) in &found {
-                println!("{} (t-shirt, release lowered): {m}", code.id());
+            for d in &found {
+                println!("{} (t-shirt, release lowered): {}", d.code.id(), d.message);
             }
             println!("estimated duration {:.1} s", draft.header.duration);
             // The lead's finding: the rows that lay the gripper horizontal at z = -0.22 put the
             // wrist into the table.
-            assert!(found.iter().any(|(c, m)| *c == Code::Collision && m.contains("table")), "{found:?}");
+            assert!(found.iter().any(hits_the_table), "{found:?}");
             continue;
         }
         if shape == Shape::Towel {
             let (_, found) = lower(&imported.text, &id);
-            assert!(found.iter().any(|(c, m)| *c == Code::Collision && m.contains("table")), "{found:?}");
+            assert!(found.iter().any(hits_the_table), "{found:?}");
         }
         let (draft, found) = lower(&imported.text, &id);
-        for (code, m) in &found {
-            println!("{}: {m}", code.id());
+        for d in &found {
+            println!("{}: {}", d.code.id(), d.message);
         }
         println!("estimated duration {:.1} s", draft.header.duration);
         let exported = parse_rows(&drape_compiler::export_csv(&draft));

@@ -3,7 +3,7 @@
 
 pub mod ast;
 pub mod comments;
-pub mod diagnostics;
+pub use drape_diagnostics as diagnostics;
 mod fmt;
 mod parser;
 mod span;

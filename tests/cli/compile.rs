@@ -51,6 +51,23 @@ strategy towel/3 {
     let o = drape(&["check", f.to_str().unwrap()], dir.path());
     assert_eq!(code(&o), 1, "{}", text(&o));
     assert!(text(&o).contains("E0401") && text(&o).contains("439.4 mm"), "{}", text(&o));
+    // The JSON carries what IK measured, typed, beside the message.
+    let o = drape(&["check", "--format", "json", f.to_str().unwrap()], dir.path());
+    assert_eq!(code(&o), 1, "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    let unreachable = v["diagnostics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|d| d["code"] == "E0401")
+        .unwrap_or_else(|| panic!("an E0401 in {v}"));
+    let data = &unreachable["data"];
+    assert_eq!(data["kind"], "unreachable", "{unreachable}");
+    assert_eq!(data["arm"], "left", "{unreachable}");
+    let mm = data["position_error_mm"].as_f64().unwrap();
+    assert!((mm - 439.4).abs() < 0.05, "{unreachable}");
+    assert!(data["rotation_error_deg"].as_f64().is_some_and(|d| d >= 0.0), "{unreachable}");
+    assert!(data["joints_at_limits"].is_array(), "{unreachable}");
     let o = drape(&["check", "--no-kinematics", f.to_str().unwrap()], dir.path());
     assert_eq!(code(&o), 0, "{}", text(&o));
     let o = drape(&["compile", f.to_str().unwrap(), "-o", dir.path().join("plans").to_str().unwrap()], dir.path());

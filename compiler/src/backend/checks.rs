@@ -6,7 +6,7 @@
 use std::time::Instant;
 
 use drape_core::Arm;
-use drape_grammar::diagnostics::Code;
+use drape_grammar::diagnostics::{Code, Contact, Data};
 use drape_robot::Joints;
 
 use super::sampling::{lerp_q, max_delta};
@@ -58,6 +58,14 @@ impl Lowerer<'_> {
                 format!("collision {at}: {}", list.join(", ")),
                 "collides",
                 "move the target away from the obstacle, approach from another side, or add a `move` around it",
+                Data::Collision {
+                    arm,
+                    contacts: contacts
+                        .iter()
+                        .take(3)
+                        .map(|c| Contact { a: c.a.to_string(), b: c.b.to_string(), depth_mm: c.depth * 1e3 })
+                        .collect(),
+                },
             );
             ok = false;
         }
@@ -77,6 +85,7 @@ impl Lowerer<'_> {
                 ),
                 "pulls the garment too far apart on the way",
                 "keep the grippers closer, or add a waypoint (`via`) that keeps them together",
+                Data::GripperSeparation { separation_mm: d * 1e3, limit_mm: limit * 1e3 },
             );
             ok = false;
         }
@@ -91,6 +100,7 @@ impl Lowerer<'_> {
                 ),
                 "grippers too close",
                 "keep the grippers further apart",
+                Data::GripperSeparation { separation_mm: d * 1e3, limit_mm: self.opts.gripper_clearance * 1e3 },
             );
             ok = false;
         }
@@ -118,6 +128,13 @@ impl Lowerer<'_> {
                     ),
                     "a joint near its limit",
                     "move the target towards the middle of the arm's workspace, or change its orientation",
+                    Data::NearJointLimit {
+                        arm,
+                        joint: n.name.to_string(),
+                        value_deg: n.value.to_degrees(),
+                        limit_deg: n.limit.to_degrees(),
+                        upper: n.upper,
+                    },
                 );
             }
             let m = chain.manipulability(joints);
@@ -131,6 +148,7 @@ impl Lowerer<'_> {
                     ),
                     "near a singularity",
                     "keep the target a little closer to the shoulder",
+                    Data::Manipulability { arm, value: m, minimum: self.opts.min_manipulability },
                 );
             }
         }
@@ -170,6 +188,7 @@ impl Lowerer<'_> {
                 ),
                 "no continuous joint path along this line",
                 "shorten the line, change the orientation so the wrist stays mid-range, or `move` the arm into a better configuration first",
+                Data::ConfigurationFlip { arm, joint: name, jump_deg: jump.to_degrees(), along_mm: along * 1e3 },
             );
             true
         } else {
@@ -225,6 +244,12 @@ impl Lowerer<'_> {
                 ),
                 "too low over the table",
                 "end the slide 1-2 cm above the top, e.g. `onto table.near_edge + (6 cm, 0, 2 cm)`",
+                Data::TableClearance {
+                    arm,
+                    at_mm: at.map(|x| x * 1e3),
+                    height_mm: Some((z - table.top_z()) * 1e3),
+                    minimum_mm: self.opts.table_clearance * 1e3,
+                },
             );
         }
         if let Some(last) = trajs.last().and_then(|t| t.points.last()) {
@@ -238,6 +263,12 @@ impl Lowerer<'_> {
                             format!("the {arm} gripper ends the slide off the table, at {}", fmt_cm(a.pose.position)),
                             "the garment is not laid on the table",
                             "end the slide over the table top",
+                            Data::TableClearance {
+                                arm,
+                                at_mm: a.pose.position.map(|x| x * 1e3),
+                                height_mm: None,
+                                minimum_mm: self.opts.table_clearance * 1e3,
+                            },
                         );
                     }
                 }

@@ -11,7 +11,7 @@
 use std::time::Instant;
 
 use drape_core::Arm;
-use drape_grammar::diagnostics::Code;
+use drape_grammar::diagnostics::{Code, Data};
 use drape_robot::nalgebra::Vector3;
 use drape_robot::{DOF, IkOptions, IkTarget, Joints};
 
@@ -146,6 +146,12 @@ impl Lowerer<'_> {
                     ),
                     "part of this stretch's range is unsafe",
                     "lower the garment's max_stretch, or move the stretch where the arms have room to part",
+                    Data::Envelope {
+                        arm: slot.arm,
+                        failing: failures.len(),
+                        sampled: n,
+                        worst_mm: worst.correction.map(|x| x * 1e3),
+                    },
                 );
             }
             plan.fine_tune_slots[id].verified = VerifiedEnvelope { resolution, samples };
@@ -284,6 +290,7 @@ impl Lowerer<'_> {
                 message,
                 "part of this fine-tune envelope is unsafe",
                 "lower the `max` correction, or move the designed point so that the whole envelope is reachable",
+                Data::Envelope { arm, failing: failures.len(), sampled: n, worst_mm: worst.c.map(|x| x * 1e3) },
             );
         }
         self.pending = Some(Pending { slot, arm, source: self.src.clone(), finals });
@@ -343,6 +350,7 @@ impl Lowerer<'_> {
                 message,
                 "part of this fine-tune envelope is unsafe",
                 "lower the `max` correction, or add a retreat that clears the garment before the next motion",
+                Data::Envelope { arm: p.arm, failing: bad, sampled: p.finals.len(), worst_mm: w.map(|x| x * 1e3) },
             );
         }
     }

@@ -5,7 +5,7 @@
 use std::time::Instant;
 
 use drape_core::{Arm, Pose};
-use drape_grammar::diagnostics::Code;
+use drape_grammar::diagnostics::{Code, Data};
 use drape_robot::nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use drape_robot::{IkFailure, IkOptions, IkSolution, IkTarget, Joints};
 
@@ -63,6 +63,12 @@ impl<'a> Lowerer<'a> {
             ),
             "unreachable for Baxter",
             "move the target towards that arm's shoulder, or relax its orientation (`pointing D` without `yaw`)",
+            Data::Unreachable {
+                arm,
+                position_error_mm: f.position_error * 1e3,
+                rotation_error_deg: f.rotation_error.to_degrees(),
+                joints_at_limits: f.at_limits.iter().map(|j| j.to_string()).collect(),
+            },
         );
     }
 

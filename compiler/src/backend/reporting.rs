@@ -2,7 +2,7 @@
 //! the routine calls that led to it; an error keeps the strategy from being planned.
 
 use drape_core::Arm;
-use drape_grammar::diagnostics::{Code, Diagnostic};
+use drape_grammar::diagnostics::{Code, Data, Diagnostic};
 
 use super::Lowerer;
 use crate::ir::{SourceRef, Vec3};
@@ -17,8 +17,9 @@ pub(crate) fn fmt_cm(v: Vec3) -> String {
 }
 
 impl Lowerer<'_> {
-    /// Reports a diagnostic at `src` (a statement and the routine calls that led to it), once per
-    /// code and arm in a step; an error marks the strategy failed.
+    /// Reports a diagnostic at `src` (a statement and the routine calls that led to it) with what
+    /// the check measured, once per code and arm in a step; an error marks the strategy failed.
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn report_at(
         &mut self,
         src: &(SourceRef, Vec<SourceRef>),
@@ -27,11 +28,13 @@ impl Lowerer<'_> {
         message: String,
         label: &str,
         help: &str,
+        data: Data,
     ) {
         if !self.reported.insert((code, arm)) {
             return;
         }
-        let mut d = Diagnostic::new(code, message).with_primary(src.0.file, src.0.span, label).with_help(help);
+        let mut d =
+            Diagnostic::new(code, message).with_primary(src.0.file, src.0.span, label).with_help(help).with_data(data);
         for call in src.1.iter().rev() {
             d = d.with_secondary(call.file, call.span, "in the routine called here");
         }
@@ -42,8 +45,16 @@ impl Lowerer<'_> {
     }
 
     /// Reports a diagnostic at the current statement (see `report_at`).
-    pub(super) fn report(&mut self, code: Code, arm: Option<Arm>, message: String, label: &str, help: &str) {
+    pub(super) fn report(
+        &mut self,
+        code: Code,
+        arm: Option<Arm>,
+        message: String,
+        label: &str,
+        help: &str,
+        data: Data,
+    ) {
         let src = self.src.clone();
-        self.report_at(&src, code, arm, message, label, help);
+        self.report_at(&src, code, arm, message, label, help, data);
     }
 }

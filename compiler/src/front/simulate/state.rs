@@ -5,7 +5,7 @@
 use drape_core::Arm;
 use drape_grammar::Span;
 use drape_grammar::ast::Arms;
-use drape_grammar::diagnostics::{Code, Diagnostic, FileId};
+use drape_grammar::diagnostics::{Code, Data, Diagnostic, FileId};
 use drape_robot::Table;
 
 use crate::front::db::{Db, DeclId};
@@ -176,7 +176,8 @@ impl<'a> Lowerer<'a> {
                 )
                 .with_primary(file, span, "pulls the garment too far apart")
                 .with_secondary(gfile, gspan, "the limit is set here")
-                .with_help("stretch less (the distance between the grippers counts, in every direction)"),
+                .with_help("stretch less (the distance between the grippers counts, in every direction)")
+                .with_data(Data::GripperSeparation { separation_mm: d * 1e3, limit_mm: max * 1e3 }),
             );
         }
     }

@@ -203,7 +203,7 @@ impl miette::Diagnostic for View {
 }
 
 /// One diagnostic in `drape check --format json`.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct JsonDiagnostic {
     /// `E0101`.
     pub code: String,
@@ -223,10 +223,13 @@ pub struct JsonDiagnostic {
     pub end_column: Option<usize>,
     /// Help text, notes appended.
     pub help: Option<String>,
+    /// What the check measured ([`crate::Data`]); absent when the message says all.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub data: Option<crate::Data>,
 }
 
 /// The whole `drape check --format json` object.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct JsonReport {
     /// Files read.
     pub files: usize,
@@ -261,6 +264,7 @@ pub fn json_report(diagnostics: &[Diagnostic], sources: &SourceMap, files: usize
                 end_line: loc.as_ref().map(|l| l.end_line),
                 end_column: loc.as_ref().map(|l| l.end_column),
                 help: full_help(d).map(|h| clip_text(&h)),
+                data: d.data.clone(),
             }
         })
         .collect();
@@ -303,7 +307,7 @@ fn escape_property(s: &str) -> String {
 mod tests {
     use super::super::Code;
     use super::*;
-    use crate::span::Span;
+    use crate::Span;
 
     fn sample() -> (SourceMap, Diagnostic) {
         let mut sources = SourceMap::new();

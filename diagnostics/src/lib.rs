@@ -1,12 +1,15 @@
-//! Diagnostics for the whole project: the code registry ([`Code`]), the [`Diagnostic`] type, the
+//! Diagnostics for the whole project: the code registry ([`Code`]), the [`Diagnostic`] type with
+//! its typed payload ([`Data`]: millimetres, degrees, joints, link pairs, limits), the
 //! [`SourceMap`] of files they point into, and the renderers (human, JSON, GitHub annotations).
+//! Its own crate so that a new check (a kinematic one in the compiler, a run-time one) adds a
+//! code and a payload here without touching the language's syntax crate, which re-exports it as
+//! `drape_grammar::diagnostics`.
 //!
 //! A diagnostic keeps its *kind* (the [`Code`]) apart from its *place* (labels with a [`FileId`] and
 //! a [`Span`]); only renderers turn places into lines and columns.
 //!
 //! ```
-//! use drape_grammar::diagnostics::{Code, Diagnostic, HumanRenderer, SourceMap};
-//! use drape_grammar::Span;
+//! use drape_diagnostics::{Code, Diagnostic, HumanRenderer, SourceMap, Span};
 //!
 //! let mut sources = SourceMap::new();
 //! let file = sources.add("towel/3.drape", "towel/3.drape", "const reach = 8\n");
@@ -17,17 +20,21 @@
 //! assert!(text.contains("E0202") && text.contains("towel/3.drape:1:15"));
 //! ```
 
+#![warn(missing_docs)]
+
 mod codes;
+mod data;
 mod render;
 mod source;
+mod span;
 
 pub use codes::{Code, CodeInfo, Severity};
+pub use data::{Contact, Data};
 pub use render::{HumanRenderer, JsonDiagnostic, JsonReport, github_annotation, json_report};
 pub use source::{FileId, Location, NotText, SourceFile, SourceMap, decode_text};
+pub use span::Span;
 
 use serde::{Deserialize, Serialize};
-
-use crate::span::Span;
 
 /// A place in a file with a short text shown beside it.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -41,7 +48,7 @@ pub struct Label {
 }
 
 /// One problem found in a run.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Diagnostic {
     /// Which kind of problem (and so its severity).
     pub code: Code,
@@ -55,6 +62,10 @@ pub struct Diagnostic {
     pub help: Option<String>,
     /// Further facts ("routines are expanded where they are called").
     pub notes: Vec<String>,
+    /// What the check measured, typed (kinematic checks); `None` for problems a message says all
+    /// of.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub data: Option<Data>,
 }
 
 impl Diagnostic {
@@ -67,6 +78,7 @@ impl Diagnostic {
             secondary: Vec::new(),
             help: None,
             notes: Vec::new(),
+            data: None,
         }
     }
 
@@ -91,6 +103,12 @@ impl Diagnostic {
     /// Adds a note.
     pub fn with_note(mut self, note: impl Into<String>) -> Diagnostic {
         self.notes.push(note.into());
+        self
+    }
+
+    /// Attaches the measured facts.
+    pub fn with_data(mut self, data: Data) -> Diagnostic {
+        self.data = Some(data);
         self
     }
 
