@@ -143,6 +143,8 @@ pub fn to_lsp(report: &Report, path: &Path, text: &str, lines: &LineIndex, index
             source: Some("drape".to_string()),
             message,
             related_information: (!related.is_empty()).then_some(related),
+            // What a kinematic check measured, as `drape check --format json` writes it.
+            data: d.data.as_ref().and_then(|data| serde_json::to_value(data).ok()),
             ..Default::default()
         };
         out.push(Published { diagnostic, fix });

@@ -219,6 +219,10 @@ fn kinematic_errors_come_after_the_front_end_and_only_for_the_latest_version() {
     let (line, col) = pos(&far, "do flatten", 0);
     assert_eq!(d["range"]["start"], json!({"line": line, "character": col}), "{d}");
     assert!(d["message"].as_str().unwrap().contains("in common.drape; in the routine called here"), "{d}");
+    // What IK measured travels with it, as `drape check --format json` writes it.
+    assert_eq!(d["data"]["kind"], "unreachable", "{d}");
+    assert_eq!(d["data"]["arm"], "left", "{d}");
+    assert!(d["data"]["position_error_mm"].as_f64().is_some_and(|mm| mm > 0.0), "{d}");
     let common = repo().join("strategies/common.drape");
     let related = &d["relatedInformation"][0]["location"];
     assert_eq!(related["uri"], uri(&common), "{d}");
