@@ -6,7 +6,7 @@
 //! Eq. 7.2). An upper bound for strategies that find those points by perception.
 //!
 //! `cargo run --release --example ideal_laydown -- SHAPE PAIR [instances=1,2,3,4] [seeds=1,2]`,
-//! PAIR one of `long-edge`, `short-edge` (towel), `hem-corners`, `shoulders`, `side-seam` (tops), `waist-corners`,
+//! PAIR one of `long-edge`, `short-edge`, `diagonal` (towel), `hem-corners`, `shoulders`, `side-seam` (tops), `waist-corners`,
 //! `leg-hems` (jeans). Instead of catalogue instances, `random:FIRST:N` takes N garments drawn from
 //! seeds FIRST.. (`GarmentSpec::random`), each dropped once (its seed is the drop's). With
 //! `FRACTION=F` the edge is held at F of the points' flat distance (default 0.9, about where
@@ -31,6 +31,7 @@ fn points(spec: &GarmentSpec, size: [f64; 2], pair: &str) -> Option<([f64; 2], [
         (Dimensions::Towel { .. }, "long-edge") => {
             Some(if w >= h { ([0.0, 0.0], [w, 0.0]) } else { ([0.0, 0.0], [0.0, h]) })
         }
+        (Dimensions::Towel { .. }, "diagonal") => Some(([0.0, 0.0], [w, h])),
         (Dimensions::Towel { .. }, "short-edge") => {
             Some(if w < h { ([0.0, 0.0], [w, 0.0]) } else { ([0.0, 0.0], [0.0, h]) })
         }
