@@ -19,7 +19,7 @@ pub mod verify;
 pub use backend::{BackendOptions, Compiled, Lowered, Stats, compile, compile_report, lower_strategy};
 pub use candidates::{CandidateError, Trial, first_passing};
 pub use front::{IoProblem, Options, RELEASE_HEIGHT, Report, check, check_with};
-pub use loader::{FsLoader, Loader, MemoryLoader, Overlay, PathKind};
+pub use loader::{FsLoader, Loader, MAX_FOLDER_DEPTH, MemoryLoader, Overlay, PathKind, strategy_files};
 pub use plan::{check_plan_fresh, source_hash};
 pub use target::{Target, TargetError};
 pub use thesis_csv::export_csv;

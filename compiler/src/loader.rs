@@ -17,6 +17,65 @@ pub enum PathKind {
     Broken,
 }
 
+/// A path that could not be read at all (exit status 2 in the CLI, not a diagnostic).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct IoProblem {
+    /// The path.
+    pub path: PathBuf,
+    /// What went wrong and what to do.
+    pub message: String,
+}
+
+/// How deep [`strategy_files`] descends below the folder it is given.
+pub const MAX_FOLDER_DEPTH: usize = 32;
+
+/// Every `*.drape` file below `dir`, sorted: what `drape check`, `drape fmt` and the language
+/// server take a folder to mean. Hidden entries and `target/` folders (build output) are skipped,
+/// links to folders are not followed (see [`Loader::list`]) and at most [`MAX_FOLDER_DEPTH`]
+/// levels are read, so that neither a link loop nor a deep tree can hang a command. A folder that
+/// cannot be listed and a `*.drape` link to nothing are problems returned beside the files found:
+/// a strategy that silently drops out of the library is worse than an error.
+pub fn strategy_files(loader: &dyn Loader, dir: &Path) -> (Vec<PathBuf>, Vec<IoProblem>) {
+    fn walk(loader: &dyn Loader, dir: &Path, depth: usize, files: &mut Vec<PathBuf>, problems: &mut Vec<IoProblem>) {
+        if depth > MAX_FOLDER_DEPTH {
+            return;
+        }
+        let entries = match loader.list(dir) {
+            Ok(e) => e,
+            Err(e) => {
+                let message = format!("cannot list {}: {e}", dir.display());
+                problems.push(IoProblem { path: dir.to_path_buf(), message });
+                return;
+            }
+        };
+        for entry in entries {
+            let name = entry.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            if name.starts_with('.') {
+                continue;
+            }
+            let drape = entry.extension().is_some_and(|e| e == "drape");
+            match loader.kind(&entry) {
+                PathKind::Dir if name != "target" => walk(loader, &entry, depth + 1, files, problems),
+                PathKind::File if drape => files.push(entry),
+                PathKind::Broken if drape => {
+                    problems.push(IoProblem { message: broken_link(&entry), path: entry });
+                }
+                _ => {}
+            }
+        }
+    }
+    let (mut files, mut problems) = (Vec::new(), Vec::new());
+    walk(loader, dir, 0, &mut files, &mut problems);
+    files.sort();
+    (files, problems)
+}
+
+/// What is wrong with a `*.drape` link whose target does not exist.
+pub(crate) fn broken_link(path: &Path) -> String {
+    let target = std::fs::read_link(path).map(|t| t.display().to_string()).unwrap_or_else(|_| "?".into());
+    format!("{} is a symbolic link to {target}, which does not exist: fix or remove the link", path.display())
+}
+
 /// File access for [`check_with`](crate::check_with).
 pub trait Loader {
     /// The bytes of a file.
@@ -199,6 +258,45 @@ pub(crate) fn normalize(path: &Path) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// What a folder means to `drape check`, `drape fmt` and the language server alike.
+    #[test]
+    fn strategy_files_are_the_drape_files_below_a_folder_without_hidden_or_build_folders() {
+        let mut files = MemoryLoader::new();
+        for path in [
+            "lib/towel/3.drape",
+            "lib/common.drape",
+            "lib/towel/notes.md",
+            "lib/.git/x.drape",
+            "lib/towel/.draft.drape",
+            "lib/target/copy.drape",
+            "lib/deep/er/jeans/1.drape",
+            "other/tshirt/1.drape",
+        ] {
+            files.insert(path, "");
+        }
+        let (found, problems) = strategy_files(&files, Path::new("lib"));
+        assert!(problems.is_empty(), "{problems:?}");
+        let want: Vec<PathBuf> =
+            ["lib/common.drape", "lib/deep/er/jeans/1.drape", "lib/towel/3.drape"].iter().map(PathBuf::from).collect();
+        assert_eq!(found, want);
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn an_unlistable_folder_and_a_broken_link_are_problems_beside_the_files_found() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::create_dir_all(dir.path().join("towel")).unwrap();
+        std::fs::write(dir.path().join("towel/3.drape"), "").unwrap();
+        std::os::unix::fs::symlink(dir.path().join("gone.drape"), dir.path().join("towel/4.drape")).unwrap();
+        let (found, problems) = strategy_files(&FsLoader, dir.path());
+        assert_eq!(found, [dir.path().join("towel/3.drape")]);
+        assert_eq!(problems.len(), 1, "{problems:?}");
+        assert_eq!(problems[0].path, dir.path().join("towel/4.drape"));
+        assert!(problems[0].message.contains("does not exist"), "{problems:?}");
+        let (_, problems) = strategy_files(&FsLoader, &dir.path().join("missing"));
+        assert!(problems[0].message.starts_with("cannot list"), "{problems:?}");
+    }
 
     #[test]
     fn normalize_paths() {

@@ -7,7 +7,7 @@ use std::io;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use drape_compiler::{FsLoader, Loader, PathKind, Target};
+use drape_compiler::{FsLoader, Loader, PathKind, Target, strategy_files};
 use lsp_types::Url;
 
 use crate::index::{Def, FileIndex};
@@ -175,8 +175,9 @@ impl Workspace {
     /// Every `.drape` file of the library `file` belongs to (open documents included).
     pub fn library_files(&self, file: &Path) -> Vec<PathBuf> {
         let root = library_root(file);
-        let mut out = Vec::new();
-        walk(&root, &mut out, 0);
+        // The files `drape check` would read there (unreadable folders and broken links are its
+        // to report: the editor shows what can be read).
+        let mut out: Vec<PathBuf> = strategy_files(&FsLoader, &root).0.iter().map(|p| canon(p)).collect();
         for p in self.docs.keys() {
             if p.starts_with(&root) && !out.contains(p) {
                 out.push(p.clone());
@@ -206,24 +207,5 @@ impl Workspace {
     /// Forgets loaded targets (a `workcell.ron` was saved).
     pub fn forget_targets(&mut self) {
         self.targets.clear();
-    }
-}
-
-fn walk(dir: &Path, out: &mut Vec<PathBuf>, depth: usize) {
-    if depth > 16 {
-        return;
-    }
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
-    for e in entries.flatten() {
-        let p = e.path();
-        if p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.')) {
-            continue;
-        }
-        let Ok(ty) = e.file_type() else { continue };
-        if ty.is_dir() {
-            walk(&p, out, depth + 1);
-        } else if p.extension().is_some_and(|x| x == "drape") {
-            out.push(canon(&p));
-        }
     }
 }

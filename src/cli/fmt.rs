@@ -3,6 +3,7 @@
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
+use drape_compiler::{FsLoader, Loader, PathKind, strategy_files};
 use drape_grammar::diagnostics::{Code, Diagnostic, HumanRenderer, SourceMap, decode_text};
 use drape_grammar::{Span, format};
 
@@ -55,12 +56,22 @@ pub fn run(args: FmtArgs, format: Format) -> Exit {
             }
             continue;
         }
-        let mut found = Vec::new();
-        if let Err(e) = collect(path, &mut found) {
-            eprintln!("error: {e}");
-            io_error = true;
-            continue;
-        }
+        let found = match FsLoader.kind(path) {
+            PathKind::Dir => {
+                let (files, problems) = strategy_files(&FsLoader, path);
+                for p in problems {
+                    eprintln!("error: {}", p.message);
+                    io_error = true;
+                }
+                files
+            }
+            PathKind::File => vec![path.clone()],
+            PathKind::Missing | PathKind::Broken => {
+                eprintln!("error: {}: no such file or folder", path.display());
+                io_error = true;
+                continue;
+            }
+        };
         for file in found {
             files += 1;
             let bytes = match drape_core::read_input(&file, drape_core::TEXT_INPUT_LIMIT) {
@@ -149,31 +160,4 @@ fn format_bytes(
             }
         },
     }
-}
-
-fn collect(path: &Path, out: &mut Vec<PathBuf>) -> Result<(), String> {
-    let meta = std::fs::metadata(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    if !meta.is_dir() {
-        out.push(path.to_path_buf());
-        return Ok(());
-    }
-    let mut entries: Vec<_> = std::fs::read_dir(path)
-        .map_err(|e| format!("cannot list {}: {e}", path.display()))?
-        .filter_map(Result::ok)
-        .collect();
-    entries.sort_by_key(|e| e.file_name());
-    for e in entries {
-        let p = e.path();
-        let hidden = e.file_name().to_string_lossy().starts_with('.');
-        let is_link = e.file_type().is_ok_and(|t| t.is_symlink());
-        if hidden || (is_link && p.is_dir()) || e.file_name() == "target" {
-            continue;
-        }
-        if p.is_dir() {
-            collect(&p, out)?;
-        } else if p.extension().is_some_and(|x| x == "drape") {
-            out.push(p);
-        }
-    }
-    Ok(())
 }

@@ -15,16 +15,8 @@ use drape_robot::Workcell;
 
 use super::db::{Binding, Category, Db, DeclId, DeclInfo, FileData};
 use super::suggest::{did_you_mean, shape_help};
-use crate::loader::{Loader, PathKind};
-
-/// A path that could not be read at all (exit status 2 in the CLI, not a diagnostic).
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct IoProblem {
-    /// The path.
-    pub path: PathBuf,
-    /// What went wrong and what to do.
-    pub message: String,
-}
+pub use crate::loader::IoProblem;
+use crate::loader::{Loader, PathKind, broken_link, strategy_files};
 
 /// Loads `paths` (files, and every `*.drape` below folders) and the modules they import.
 /// `workcell`: the one to check against, instead of each library root's `workcell.ron`.
@@ -96,9 +88,8 @@ impl Load<'_> {
             }
             PathKind::Dir => {
                 let root = self.loader.canonical(path);
-                let mut found = Vec::new();
-                self.walk(path, &mut found, 0);
-                found.sort();
+                let (found, problems) = strategy_files(self.loader, path);
+                self.io_problems.extend(problems);
                 if found.is_empty() {
                     // A CI job pointed at the wrong folder must not pass silently.
                     self.io_problems.push(IoProblem {
@@ -118,37 +109,6 @@ impl Load<'_> {
     fn mark_checked(&mut self, f: FileId) {
         if !self.checked.contains(&f) {
             self.checked.push(f);
-        }
-    }
-
-    fn walk(&mut self, dir: &Path, out: &mut Vec<PathBuf>, depth: usize) {
-        if depth > 32 {
-            return;
-        }
-        let entries = match self.loader.list(dir) {
-            Ok(e) => e,
-            Err(e) => {
-                self.io_problems.push(IoProblem {
-                    path: dir.to_path_buf(),
-                    message: format!("cannot list {}: {e}", dir.display()),
-                });
-                return;
-            }
-        };
-        for entry in entries {
-            let hidden = entry.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.'));
-            if hidden {
-                continue;
-            }
-            match self.loader.kind(&entry) {
-                PathKind::Dir => self.walk(&entry, out, depth + 1),
-                PathKind::File if entry.extension().is_some_and(|e| e == "drape") => out.push(entry),
-                // A strategy that silently drops out of the library is worse than an error.
-                PathKind::Broken if entry.extension().is_some_and(|e| e == "drape") => {
-                    self.io_problems.push(IoProblem { path: entry.clone(), message: broken_link(&entry) })
-                }
-                _ => {}
-            }
         }
     }
 
@@ -577,10 +537,4 @@ impl Load<'_> {
             }
         }
     }
-}
-
-/// The message for a symbolic link to nothing.
-fn broken_link(path: &Path) -> String {
-    let target = std::fs::read_link(path).map(|t| t.display().to_string()).unwrap_or_else(|_| "?".into());
-    format!("{} is a symbolic link to {target}, which does not exist: fix or remove the link", path.display())
 }
