@@ -93,7 +93,7 @@ pub enum BackendError {
     Tracking {
         /// Which arm.
         arm: Arm,
-        /// Joint index 0..7.
+        /// Joint index, 0..DOF.
         joint: usize,
         /// The error, radians.
         error: f64,

@@ -138,7 +138,7 @@ fn a_plan_runs_end_to_end_on_baxters_topics() {
         let hull = plan_hull(&plan, arm);
         let commands = joint_commands(&received, arm);
         for (t, c) in &commands {
-            for i in 0..7 {
+            for i in 0..DOF {
                 assert!(c[i] >= hull[i].0 - 1e-9 && c[i] <= hull[i].1 + 1e-9, "{arm} joint {i} at {t}: {}", c[i]);
             }
         }

@@ -12,7 +12,7 @@ use drape_compiler::{BackendOptions, Target, VerifiedPlan};
 use drape_core::{Arm, Configuration, Pose, Shape, StrategyId};
 use drape_robot::Joints;
 use drape_robot::nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use drape_robot::{IkOptions, IkTarget, Robot, Workcell};
+use drape_robot::{DOF, IkOptions, IkTarget, Robot, Workcell};
 use drape_runtime::Fingerprint;
 
 /// What the hand-built plans are compiled for: the built-in Baxter in the built-in lab (the same
@@ -186,7 +186,7 @@ fn retime(robot: &Robot, t: &mut Trajectory) {
             for &arm in &arms {
                 let (a, b) = (p.arm(arm).unwrap().joints, w.arm(arm).unwrap().joints);
                 let vel = robot.arm(arm).velocity_limits();
-                for j in 0..7 {
+                for j in 0..DOF {
                     let d = (b[j] - a[j]).abs();
                     dt = dt.max(d / (0.5 * vel[j])).max(2.0 * d.sqrt());
                 }
