@@ -251,7 +251,17 @@ fn state_rules() {
         strategy(&format!("    start right holds at lift\n    move right to (60 cm, 0, {z})\n    release right\n"))
     };
     assert!(at("-18.5 cm").diagnostics.is_empty());
-    assert_eq!(codes(&at("-17.4 cm")), [Code::GarmentDropped]);
+    let high = at("-17.4 cm");
+    assert_eq!(codes(&high), [Code::GarmentDropped]);
+    // Typed: 6.1 cm above the 23.5 cm table top, over it, against the default 5 cm.
+    match &high.diagnostics[0].data {
+        Some(Data::GarmentDropped { arm, at_mm, over_table, height_mm, release_height_mm }) => {
+            assert_eq!(*arm, Arm::Right);
+            assert!((at_mm[2] + 174.0).abs() < 1e-6 && *over_table, "{high:?}");
+            assert!((height_mm - 61.0).abs() < 1e-6 && (release_height_mm - 50.0).abs() < 1e-6, "{high:?}");
+        }
+        other => panic!("E0306 carries where the garment is let go, not {other:?}"),
+    }
 }
 
 #[test]

@@ -90,6 +90,20 @@ pub enum Data {
         /// The least height accepted, millimetres.
         minimum_mm: f64,
     },
+    /// `E0306`: where the last gripper holding the garment opens, against the table.
+    GarmentDropped {
+        /// The arm that opens.
+        arm: Arm,
+        /// Where its gripper is, millimetres, `base`.
+        at_mm: [f64; 3],
+        /// Whether that is over the table top.
+        over_table: bool,
+        /// Its height above the table top, millimetres.
+        height_mm: f64,
+        /// The highest release the rule accepts over the table (the garment's `release_height`, or
+        /// the default), millimetres.
+        release_height_mm: f64,
+    },
     /// `E0406`: corrections of a fine-tune envelope that fail their checks.
     Envelope {
         /// The grasping arm.
@@ -112,6 +126,7 @@ impl Data {
             | Data::NearJointLimit { arm, .. }
             | Data::Manipulability { arm, .. }
             | Data::TableClearance { arm, .. }
+            | Data::GarmentDropped { arm, .. }
             | Data::Envelope { arm, .. } => Some(*arm),
             Data::Collision { arm, .. } => *arm,
             Data::GripperSeparation { .. } => None,

@@ -1,7 +1,7 @@
 //! The statements that change what the grippers hold: `grasp` and `release`.
 
 use drape_grammar::ast::{self, Arms, GraspClause};
-use drape_grammar::diagnostics::{Code, Diagnostic};
+use drape_grammar::diagnostics::{Code, Data, Diagnostic};
 use drape_grammar::{Node, Span};
 
 use super::state::{Lowerer, Origin, arms_of, fmt_point};
@@ -154,6 +154,13 @@ impl Lowerer<'_> {
                     ));
                     // Too high, not beside the table: say where the height comes from.
                     let over = self.table.contains_xy(p[0], p[1]);
+                    d = d.with_data(Data::GarmentDropped {
+                        arm: *a,
+                        at_mm: p.map(|x| x * 1e3),
+                        over_table: over,
+                        height_mm: (p[2] - self.table.top_z()) * 1e3,
+                        release_height_mm: h * 1e3,
+                    });
                     d = match (self.release_height, self.shape) {
                         _ if !over => d,
                         (Some((_, gfile, gspan)), _) => {
