@@ -24,9 +24,25 @@ const SEED: &str = "3";
 /// spread alike, seed 1 once to an aborted run), and a run over ROS is delayed at every step by a
 /// few ms to a few hundred (command streams, gripper handshakes, camera frames, computation while
 /// the cloth moves on). Measured over ROS against the simulator: seed 3 +0.04, +0.22, +0.01, -0.15,
-/// +0.21, -0.09, -0.13 (seven runs), seeds 2, 4, 5 -0.09, -0.06, -0.07, seed 1 +0.58 and -0.25 (once dropped). What is not chaotic is checked tightly below: the
-/// scene, the first fine-tune measurement, the first grasp.
+/// +0.21, -0.09, -0.13, -0.25 (eight runs), seeds 2, 4, 5 -0.09, -0.06, -0.07, seed 1 +0.58 and
+/// -0.25 (once dropped). What is less chaotic is checked more tightly below: the scene exactly,
+/// the first fine-tune measurement and the first grasp within their own spread.
 const COVERAGE_TOLERANCE: f64 = 0.35;
+
+/// Largest accepted distance between the first fine-tune's measurement over ROS and on the
+/// simulator. This hang's lowest point sits at one of two places 3.1 cm apart, by when it is
+/// measured: on the simulator, measuring it 2.5-4 s after the garment was presented instead of
+/// 3 s found (0.618, -0.035, 0.209) m +-0.5 cm, or at 2.6-2.9 s (0.641, -0.026, 0.227) m +-0.4 cm;
+/// over ROS on a loaded machine the simulated cloth lags the commands by a few hundred ms (in CI
+/// once the second place: 3.0 cm from the simulator's first). A camera calibration, frame or
+/// unit wrong by anything that matters moves it by far more.
+const FIRST_FINE_TUNE_TOLERANCE: f64 = 0.04;
+
+/// Largest accepted distance between where the first grasp caught the cloth over ROS and on the
+/// simulator, in the flat garment's coordinates: from the two places of the lowest point (see
+/// [`FIRST_FINE_TUNE_TOLERANCE`]) the simulator's left gripper caught it at flat (0.35-0.37,
+/// 0.01) m and at (0.32-0.33, 0.01) m.
+const FIRST_GRASP_TOLERANCE: f64 = 0.06;
 
 /// How far past the simulator's drop threshold (20% of the garment off the table with no gripper
 /// holding it) a run may have gone while the other run of the same scene stayed under it: a towel
@@ -235,18 +251,23 @@ fn a_run_over_ros_on_the_simulated_baxter_flattens_as_the_simulator_does() {
     // The same scene: prepared as the simulator prepares it.
     assert!((before - sim_before).abs() < 1e-9, "{before} vs {sim_before}");
     // The cameras over ROS see what the simulator's camera sees: the first fine-tune (the lowest
-    // point of the garment hanging still) measures the same point.
+    // point of the garment hanging still) measures the same point, within the hang's own spread.
     let (sim_records, ros_records) = (trace_records(&sim_trace), trace_records(&ros_trace));
     let (a, b) = (fine_tuned(&ros_records, 0), fine_tuned(&sim_records, 0));
     let gap = (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt();
     println!("first fine-tune: over ROS {a:.3?}, on the simulator {b:.3?}: {:.1} cm apart", 100.0 * gap);
-    assert!(gap < 0.02, "over ROS {a:?}, on the simulator {b:?}");
+    assert!(gap < FIRST_FINE_TUNE_TOLERANCE, "over ROS {a:?}, on the simulator {b:?}");
     // And the grippers catch the cloth as the simulator's do: the first grasp takes the same place.
     let (arm, x, y) = first_grasp_note(&sim_records);
     let g = &node["grasps"][0];
     let (gx, gy) = (g["flat"][0].as_f64().unwrap(), g["flat"][1].as_f64().unwrap());
     assert_eq!(g["arm"].as_str(), Some(arm.as_str()), "{g}");
-    assert!(((gx - x).powi(2) + (gy - y).powi(2)).sqrt() < 0.03, "over ROS {g}, on the simulator ({x}, {y})");
+    let grasp_gap = ((gx - x).powi(2) + (gy - y).powi(2)).sqrt();
+    println!(
+        "first grasp: over ROS flat ({gx:.3}, {gy:.3}), on the simulator ({x:.3}, {y:.3}): {:.1} cm apart",
+        100.0 * grasp_gap
+    );
+    assert!(grasp_gap < FIRST_GRASP_TOLERANCE, "over ROS {g}, on the simulator ({x}, {y})");
     // Flattened over ROS, and as on the simulator.
     assert!(after > before, "coverage {before} -> {after} over ROS");
     if node["dropped"] != sim["dropped"] {

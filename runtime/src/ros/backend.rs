@@ -598,6 +598,11 @@ fn check(tol: &Tolerances) -> Result<(), BackendError> {
     }
 }
 
+/// This computer's clock, seconds since the Unix epoch: what ROS time is without simulated time.
+fn wall_clock() -> f64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
+}
+
 fn on_joint_state(state: &State, m: &JointState) {
     let now = Instant::now();
     let stamp = convert::seconds(m.header.stamp);
@@ -644,21 +649,34 @@ impl RobotBackend for RosBackend {
             });
         };
         let asked = Instant::now();
+        let asked_stamp = wall_clock();
         let deadline = asked + Duration::from_secs_f64(self.config.depth_timeout);
         let mut g = lock(&self.state);
+        // The stamp of the newest frame that came too early, to say why none was taken.
+        let mut early = None;
         loop {
-            // Only a frame that arrived after the call: the scene must be the current one.
+            // Only a frame taken after the call (by its stamp, where it has one) and received
+            // after it: the scene must be the current one, not one from while the arms still
+            // moved or the cloth still swung (a picture takes tens of ms to reach the topic).
             if let Some((_, frame)) = g.depth.iter().find(|(c, f)| *c == camera && f.received >= asked) {
-                return frame
-                    .value
-                    .clone()
-                    .map_err(|reason| BackendError::Camera { camera, reason: format!("{topic}: {reason}") });
+                if frame.stamp <= 0.0 || frame.stamp >= asked_stamp {
+                    return frame
+                        .value
+                        .clone()
+                        .map_err(|reason| BackendError::Camera { camera, reason: format!("{topic}: {reason}") });
+                }
+                early = Some(frame.stamp);
             }
             let Some(left) = deadline.checked_duration_since(Instant::now()) else {
-                return Err(BackendError::Camera {
-                    camera,
-                    reason: format!("no image on {topic} within {:.1} s", self.config.depth_timeout),
-                });
+                let reason = match early {
+                    Some(stamp) => format!(
+                        "no image on {topic} taken within {:.1} s of asking: the newest is stamped {:.3} s before it was asked for (is the camera's clock synchronised with this computer's?)",
+                        self.config.depth_timeout,
+                        asked_stamp - stamp
+                    ),
+                    None => format!("no image on {topic} within {:.1} s", self.config.depth_timeout),
+                };
+                return Err(BackendError::Camera { camera, reason });
             };
             g = self.state.1.wait_timeout(g, left).unwrap_or_else(|p| p.into_inner()).0;
         }
