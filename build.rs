@@ -1,8 +1,8 @@
 //! With the `torch` feature, puts libtorch's folder on the rpath of the package's binaries, tests
 //! and benches, so that they start without `LD_LIBRARY_PATH` (tch does not do it: its known
 //! issue). `DEP_TCH_LIBTORCH_LIB` comes from the `torch-sys` build script (`links = "tch"`).
-//! The build script of `drape` and of the crates that link libtorch (perception, runtime, sim:
-//! their `build = "../build.rs"`).
+//! The build script of the two packages that link libtorch: `drape` and `drape-perception-tch`
+//! (its `build = "../../build.rs"`).
 
 fn main() {
     println!("cargo:rerun-if-env-changed=DEP_TCH_LIBTORCH_LIB");

@@ -51,10 +51,6 @@ pub enum InferError {
     /// The inference engine failed.
     #[error("{0}")]
     Engine(String),
-    /// libtorch failed.
-    #[cfg(feature = "torch")]
-    #[error("libtorch: {0}")]
-    Torch(#[from] tch::TchError),
     /// The model cannot do this.
     #[error("{0}")]
     Model(String),

@@ -42,10 +42,10 @@ enum Failure {
     Dataset(#[from] drape_perception::dataset::DatasetError),
     #[cfg(feature = "torch")]
     #[error(transparent)]
-    Eval(#[from] drape_perception::eval::EvalError),
+    Eval(#[from] drape_perception_tch::eval::EvalError),
     #[cfg(feature = "torch")]
     #[error(transparent)]
-    Train(#[from] drape_perception::train::TrainError),
+    Train(#[from] drape_perception_tch::train::TrainError),
     #[error("cannot encode the result as JSON: {0}")]
     Json(#[from] serde_json::Error),
 }
@@ -581,11 +581,11 @@ mod torch {
     use super::*;
     use drape_perception::card::GarNetTarget;
     use drape_perception::dataset::Manifest;
-    use drape_perception::eval::{self, Event, TrainOptions};
-    use drape_perception::model::{GarNetModel, KcNetModel};
     use drape_perception::preprocess::Normalisation;
-    use drape_perception::tch::Device;
-    use drape_perception::train::TrainConfig;
+    use drape_perception_tch::eval::{self, Event, TrainOptions};
+    use drape_perception_tch::model::{GarNetModel, KcNetModel};
+    use drape_perception_tch::tch::Device;
+    use drape_perception_tch::train::TrainConfig;
     use indicatif::{ProgressBar, ProgressStyle};
 
     fn options(o: &TrainOpts) -> Result<TrainOptions, Failure> {
@@ -616,7 +616,7 @@ mod torch {
             pretrained: o.pretrained.clone(),
             device: if o.cuda { Device::Cuda(0) } else { Device::Cpu },
         };
-        if o.cuda && !drape_perception::tch::Cuda::is_available() {
+        if o.cuda && !drape_perception_tch::tch::Cuda::is_available() {
             return Err(Failure::usage(
                 "--cuda: libtorch sees no CUDA device in this process; train on the CPU (drop --cuda)",
             ));
@@ -628,7 +628,7 @@ mod torch {
         if o.threads < 1 {
             return Err(Failure::usage("--threads must be at least 1"));
         }
-        drape_perception::tch::set_num_threads(o.threads);
+        drape_perception_tch::tch::set_num_threads(o.threads);
         Ok(opts)
     }
 

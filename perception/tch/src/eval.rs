@@ -12,13 +12,13 @@ use drape_core::{Shape, StrategyId};
 use serde::{Deserialize, Serialize};
 use tch::{Device, nn};
 
-use crate::card::{Architecture, GarNetTarget, ModelCard, ModelError, Network, TrainingInfo};
-use crate::dataset::{Manifest, WeightClass};
-use crate::gsm::{Decision, DecisionRule, GsmError, GsmRegions};
 use crate::model::{GarNetModel, InferError, KcNetModel, new_card, pick_configuration};
 use crate::nets::{GarNet, KcNet, load_pretrained_backbone};
-use crate::preprocess::{Normalisation, Preprocess, PreprocessError, load_unit_images};
 use crate::train::{self, ImageSet, Progress, TrainConfig, TrainError};
+use drape_perception::card::{Architecture, GarNetTarget, ModelCard, ModelError, Network, TrainingInfo};
+use drape_perception::dataset::{Manifest, WeightClass};
+use drape_perception::gsm::{Decision, DecisionRule, GsmError, GsmRegions};
+use drape_perception::preprocess::{Normalisation, Preprocess, PreprocessError, load_unit_images};
 
 /// Everything training needs besides the data.
 #[derive(Debug, Clone, PartialEq)]
@@ -109,7 +109,7 @@ pub enum EvalError {
     Infer(#[from] InferError),
     /// The dataset's digest could not be computed.
     #[error(transparent)]
-    Dataset(#[from] crate::dataset::DatasetError),
+    Dataset(#[from] drape_perception::dataset::DatasetError),
 }
 
 fn data_err(dir: &Path, message: String) -> EvalError {

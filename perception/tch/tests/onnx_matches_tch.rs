@@ -5,10 +5,10 @@
 
 use drape_core::Shape;
 use drape_perception::card::{Architecture, GarNetTarget, Network};
-use drape_perception::model::{GarNetModel, KcNetModel, new_card};
-use drape_perception::nets::{GarNet, KcNet};
 use drape_perception::onnx::{OnnxGarNet, OnnxKcNet};
 use drape_perception::preprocess::{Normalisation, Preprocess};
+use drape_perception_tch::model::{GarNetModel, KcNetModel, new_card};
+use drape_perception_tch::nets::{GarNet, KcNet};
 use tch::{Device, Kind, Tensor, nn};
 
 fn arch() -> Architecture {
@@ -67,7 +67,7 @@ fn kcnet_on_tract_matches_tch() {
     let vs = nn::VarStore::new(Device::Cpu);
     let net = KcNet::new(&vs.root(), &arch());
     for _ in 0..3 {
-        let oh = drape_perception::nets::one_hot(&[0, 1, 2, 3, 4, 0, 1, 2], Device::Cpu);
+        let oh = drape_perception_tch::nets::one_hot(&[0, 1, 2, 3, 4, 0, 1, 2], Device::Cpu);
         let _ = net.forward_t(&(Tensor::randn([8, 1, 64, 64], (Kind::Float, Device::Cpu)) * 2.0 - 0.3), &oh, true);
     }
     let mut m = KcNetModel::from_trained(vs, net, new_card(Network::KcNet, arch(), preprocess()));

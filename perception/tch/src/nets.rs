@@ -21,7 +21,7 @@ use std::path::Path;
 use tch::nn::{self, Module, ModuleT};
 use tch::{Kind, Tensor};
 
-use crate::card::Architecture;
+use drape_perception::card::Architecture;
 
 fn conv(p: nn::Path, cin: i64, cout: i64, k: i64, stride: i64, padding: i64) -> nn::Conv2D {
     // torchvision's ResNet init: kaiming normal, fan out, ReLU.

@@ -399,7 +399,7 @@ pub fn kcnet_log_probs(net: &KcNet, data: &ImageSet, device: Device, batch: usiz
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::card::Architecture;
+    use drape_perception::card::Architecture;
 
     fn tiny() -> Architecture {
         Architecture { width: 4, input_size: 32, head: 32, shape_embedding: 8 }

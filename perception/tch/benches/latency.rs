@@ -3,16 +3,16 @@
 //! 32,768 features), tch (libtorch) and tract (pure Rust, what the build without libtorch runs)
 //! side by side, and the shipped models/ on both. Variants are timed round-robin, so that load from other processes hits them
 //! alike; prints the median and the minimum of each. Run with
-//! `cargo bench -p drape-perception --features torch --bench latency`
+//! `cargo bench -p drape-perception-tch --features torch --bench latency`
 //! (`DRAPE_BENCH_THREADS`, `DRAPE_BENCH_RUNS` override threads and runs).
 
 use std::time::Instant;
 
 use drape_perception::card::{Architecture, GarNetTarget, Network};
-use drape_perception::model::{GarNetModel, KcNetModel, new_card};
-use drape_perception::nets::{FoldedBackbone, GarNet, KcNet, one_hot};
 use drape_perception::onnx::{OnnxGarNet, OnnxKcNet};
 use drape_perception::preprocess::{DepthBand, DepthFrame, Preprocess};
+use drape_perception_tch::model::{GarNetModel, KcNetModel, new_card};
+use drape_perception_tch::nets::{FoldedBackbone, GarNet, KcNet, one_hot};
 use tch::{Device, Kind, Tensor, nn};
 
 fn stats(mut v: Vec<f64>) -> (f64, f64) {

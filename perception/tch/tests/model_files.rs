@@ -8,9 +8,9 @@ use std::process::Command;
 use drape_core::Shape;
 use drape_perception::card::{Architecture, GarNetTarget, ModelCard, Network, SAFETENSORS_FILE};
 use drape_perception::gsm::{DecisionRule, GsmRegions};
-use drape_perception::model::{GarNetModel, KcNetModel, install_torchscript, new_card};
-use drape_perception::nets::{GarNet, KcNet};
 use drape_perception::preprocess::{Normalisation, Preprocess};
+use drape_perception_tch::model::{GarNetModel, KcNetModel, install_torchscript, new_card};
+use drape_perception_tch::nets::{GarNet, KcNet};
 use tch::{Device, Kind, Tensor, nn};
 
 fn tiny() -> Architecture {
@@ -171,7 +171,7 @@ fn python() -> Option<PathBuf> {
     if let Some(p) = std::env::var_os("DRAPE_PYTHON") {
         return Some(p.into());
     }
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv-torch/bin/python");
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv-torch/bin/python");
     p.exists().then_some(p)
 }
 

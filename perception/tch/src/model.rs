@@ -1,8 +1,8 @@
-//! Trained models on disk and in memory (feature `torch`): VarStore weights or TorchScript modules
+//! Trained models on disk and in memory: VarStore weights or TorchScript modules
 //! with a [`ModelCard`], inference, and continuous perception over depth frames.
 //!
 //! ```no_run
-//! use drape_perception::model::GarNetModel;
+//! use drape_perception_tch::model::GarNetModel;
 //! use drape_perception::preprocess::DepthFrame;
 //! use drape_perception::gsm::Decision;
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -24,15 +24,48 @@ use std::sync::Arc;
 use drape_core::Shape;
 use tch::{CModule, Device, Kind, Tensor, nn};
 
-use crate::card::{
+use crate::nets::{FoldedBackbone, GarNet, KcNet, one_hot};
+use drape_perception::card::{
     Architecture, CARD_FORMAT, ModelCard, ModelError, Network, SAFETENSORS_FILE, TORCHSCRIPT_FILE, WeightsFile,
     WeightsFormat,
 };
-use crate::gsm::{ContinuousPerception, Decision, GsmRegions};
-use crate::nets::{FoldedBackbone, GarNet, KcNet, one_hot};
-use crate::preprocess::{DepthFrame, Mask};
+use drape_perception::gsm::{ContinuousPerception, Decision, GsmRegions};
+use drape_perception::preprocess::{DepthFrame, Mask};
 
-pub use crate::onnx::{InferError, KcPrediction, pick_configuration};
+pub use drape_perception::onnx::{KcPrediction, pick_configuration};
+
+/// Why inference on libtorch failed: as in the plain-Rust inference, or in libtorch itself.
+#[derive(Debug, thiserror::Error)]
+pub enum InferError {
+    /// What the plain-Rust inference refuses too: a frame, a decision-rule point, an input or a
+    /// model that does not fit.
+    #[error(transparent)]
+    Infer(#[from] drape_perception::onnx::InferError),
+    /// libtorch failed.
+    #[error("libtorch: {0}")]
+    Torch(#[from] tch::TchError),
+}
+
+impl InferError {
+    fn input(message: String) -> InferError {
+        InferError::Infer(drape_perception::onnx::InferError::Input(message))
+    }
+    fn model(message: String) -> InferError {
+        InferError::Infer(drape_perception::onnx::InferError::Model(message))
+    }
+}
+
+impl From<drape_perception::gsm::GsmError> for InferError {
+    fn from(e: drape_perception::gsm::GsmError) -> InferError {
+        InferError::Infer(e.into())
+    }
+}
+
+impl From<drape_perception::preprocess::PreprocessError> for InferError {
+    fn from(e: drape_perception::preprocess::PreprocessError) -> InferError {
+        InferError::Infer(e.into())
+    }
+}
 
 enum Imp<N> {
     Native { vs: nn::VarStore, net: N, folded: FoldedBackbone },
@@ -124,7 +157,7 @@ fn check_network(card: &ModelCard, dir: &Path, want_garnet: bool) -> Result<(), 
     let is_garnet = matches!(card.network, Network::GarNet { .. });
     if is_garnet != want_garnet {
         return Err(ModelError::Invalid {
-            path: dir.join(crate::card::CARD_FILE),
+            path: dir.join(drape_perception::card::CARD_FILE),
             message: format!(
                 "this is a {:?} model; load it as {}",
                 card.network,
@@ -141,7 +174,7 @@ pub fn input_tensor(images: &[&[f32]], size: u32, device: Device) -> Result<Tens
     let mut flat = Vec::with_capacity(images.len() * s * s);
     for (i, img) in images.iter().enumerate() {
         if img.len() != s * s {
-            return Err(InferError::Input(format!(
+            return Err(InferError::input(format!(
                 "image {i} has {} values, the model takes {size}x{size}",
                 img.len()
             )));
@@ -281,7 +314,7 @@ impl GarNetModel {
     /// A fresh continuous-perception session over this model's GSM regions.
     pub fn perception(&self) -> Result<FramePerception<'_>, InferError> {
         let regions = self.regions.clone().ok_or_else(|| {
-            InferError::Model(
+            InferError::model(
                 "the model card has no fitted GSM regions: train it with drape, or fit regions with set_regions".into(),
             )
         })?;
@@ -408,7 +441,7 @@ impl KcNetModel {
     /// `[N, 1, S, S]` inputs and shape indices -> `[N, 50]` log-probabilities.
     pub fn forward(&self, x: &Tensor, shapes: &[usize]) -> Result<Tensor, InferError> {
         if shapes.len() as i64 != x.size().first().copied().unwrap_or(-1) {
-            return Err(InferError::Input(format!("{} shapes for {:?} images", shapes.len(), x.size())));
+            return Err(InferError::input(format!("{} shapes for {:?} images", shapes.len(), x.size())));
         }
         let oh = one_hot(shapes, self.device);
         tch::no_grad(|| match &self.imp {
@@ -424,7 +457,7 @@ impl KcNetModel {
         let y = self.forward(&x, &[shape.index()])?.to_device(Device::Cpu);
         let log_probs: Vec<f32> = Vec::try_from(y.flatten(0, -1))?;
         let (id, probability) = pick_configuration(&log_probs, shape, restrict)
-            .ok_or_else(|| InferError::Model(format!("{} outputs, expected 50", log_probs.len())))?;
+            .ok_or_else(|| InferError::model(format!("{} outputs, expected 50", log_probs.len())))?;
         Ok(KcPrediction { id, probability, log_probs })
     }
 
@@ -464,7 +497,8 @@ pub fn install_torchscript(module: &Path, mut card: ModelCard, dir: &Path) -> Re
         bytes: bytes.len() as u64,
         sha256: drape_core::sha256_hex(&bytes),
     };
-    card.validate().map_err(|message| ModelError::Invalid { path: dir.join(crate::card::CARD_FILE), message })?;
+    card.validate()
+        .map_err(|message| ModelError::Invalid { path: dir.join(drape_perception::card::CARD_FILE), message })?;
     card.save(dir)?;
     match card.network {
         Network::GarNet { .. } => GarNetModel::load(dir, Device::Cpu).map(|_| ()),
@@ -474,6 +508,10 @@ pub fn install_torchscript(module: &Path, mut card: ModelCard, dir: &Path) -> Re
 }
 
 /// A card for a network before training fills in weights, GSM and training info.
-pub fn new_card(network: Network, architecture: Architecture, preprocess: crate::preprocess::Preprocess) -> ModelCard {
+pub fn new_card(
+    network: Network,
+    architecture: Architecture,
+    preprocess: drape_perception::preprocess::Preprocess,
+) -> ModelCard {
     ModelCard::new(network, architecture, preprocess)
 }
