@@ -32,9 +32,11 @@ pub struct GripperState {
     pub moving: bool,
 }
 
-/// A depth image from one of the workcell's cameras.
+/// A depth image from one of the workcell's cameras, as a backend delivers it: which camera and
+/// when, in millimetres (the networks' input, `drape_perception::preprocess::DepthFrame`, is made
+/// from it).
 #[derive(Debug, Clone, PartialEq)]
-pub struct DepthFrame {
+pub struct CameraFrame {
     /// Which camera.
     pub camera: CameraRole,
     /// Backend clock when captured, seconds.
@@ -173,7 +175,7 @@ pub trait RobotBackend {
     }
 
     /// The current depth frame of a camera.
-    fn depth_frame(&mut self, camera: CameraRole) -> Result<DepthFrame, BackendError>;
+    fn depth_frame(&mut self, camera: CameraRole) -> Result<CameraFrame, BackendError>;
 
     /// Stops all motion and holds the current position (called on every failure).
     fn hold(&mut self) -> Result<(), BackendError>;

@@ -13,7 +13,7 @@ use drape_compiler::plan::{Action, GripperCommand, PerArm, Plan, Step, StepKind,
 use drape_core::Arm;
 use drape_robot::CameraRole;
 
-use crate::backend::{BackendError, DepthFrame, GripperState, RobotBackend, RobotState, Tolerances};
+use crate::backend::{BackendError, CameraFrame, GripperState, RobotBackend, RobotState, Tolerances};
 
 /// Records commands; [`CsvBackend::finish`] writes the CSV.
 #[derive(Debug, Clone)]
@@ -107,7 +107,7 @@ impl RobotBackend for CsvBackend {
         Ok(g)
     }
 
-    fn depth_frame(&mut self, _: CameraRole) -> Result<DepthFrame, BackendError> {
+    fn depth_frame(&mut self, _: CameraRole) -> Result<CameraFrame, BackendError> {
         Err(BackendError::Unsupported {
             backend: "csv",
             what: "capture depth frames (fine-tune at the designed points)".into(),

@@ -15,7 +15,7 @@ use drape_robot::nalgebra::Point3;
 use drape_robot::{Camera, PlacedRobot};
 use serde::{Deserialize, Serialize};
 
-use crate::backend::{DepthFrame, GarmentTruth};
+use crate::backend::{CameraFrame, GarmentTruth};
 
 /// How the garment's points are told apart from everything else in a depth frame.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -153,7 +153,7 @@ pub enum FineTuneError {
 
 /// Back-projects a depth frame to `base` through `camera`'s calibration (pixels without a reading
 /// are skipped).
-pub fn point_cloud(frame: &DepthFrame, camera: &Camera) -> Vec<[f64; 3]> {
+pub fn point_cloud(frame: &CameraFrame, camera: &Camera) -> Vec<[f64; 3]> {
     let mut out = Vec::new();
     if frame.depth_mm.len() != (frame.width as usize) * (frame.height as usize) {
         return out;

@@ -16,7 +16,7 @@ pub mod sim;
 pub mod survey;
 pub mod trace;
 
-pub use backend::{BackendError, DepthFrame, GarmentTruth, GripperState, RobotBackend, RobotState, Tolerances};
+pub use backend::{BackendError, CameraFrame, GarmentTruth, GripperState, RobotBackend, RobotState, Tolerances};
 pub use binding::{Binding, Gates, Refusal, bind};
 pub use executor::{Execution, Executor, ExecutorOptions, FineTuneMode, Outcome};
 pub use library::{Fingerprint, Library, LoadReport};

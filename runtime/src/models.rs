@@ -237,7 +237,7 @@ impl HangingRegion<'_> {
 /// The garment's pixels in a live depth frame, segmented as the fine-tune segments its cloud:
 /// the pixels whose point lies in `region`. The arm above the fingers and the table below are
 /// left out.
-pub fn hanging_mask(frame: &backend::DepthFrame, camera: &Camera, region: &HangingRegion<'_>) -> Mask {
+pub fn hanging_mask(frame: &backend::CameraFrame, camera: &Camera, region: &HangingRegion<'_>) -> Mask {
     let (w, h) = (frame.width as usize, frame.height as usize);
     let mut data = vec![false; w * h];
     if frame.depth_mm.len() == w * h {
@@ -257,7 +257,7 @@ pub fn hanging_mask(frame: &backend::DepthFrame, camera: &Camera, region: &Hangi
 
 /// A live frame as the networks read it, with its [`hanging_mask`].
 fn live_frame(
-    live: &backend::DepthFrame,
+    live: &backend::CameraFrame,
     camera: &Camera,
     region: &HangingRegion<'_>,
 ) -> Result<(DepthFrame, Mask), String> {

@@ -22,7 +22,7 @@ use drape_sim::scene::{SceneOptions, drop_crumpled, grasp_and_hang, job_rng};
 use drape_sim::{GarmentRef, GarmentSpec, Segments, SimError, World};
 use serde::{Deserialize, Serialize};
 
-use crate::backend::{BackendError, DepthFrame, GarmentTruth, GripperState, RobotBackend, RobotState, Tolerances};
+use crate::backend::{BackendError, CameraFrame, GarmentTruth, GripperState, RobotBackend, RobotState, Tolerances};
 
 /// A simulated garment hanging in its known configuration, and how it got there.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -512,13 +512,13 @@ impl RobotBackend for SimBackend {
         self.frame(&format!("{step} {label}"));
     }
 
-    fn depth_frame(&mut self, camera: CameraRole) -> Result<DepthFrame, BackendError> {
+    fn depth_frame(&mut self, camera: CameraRole) -> Result<CameraFrame, BackendError> {
         let cam = self
             .workcell
             .camera(camera)
             .ok_or_else(|| BackendError::Camera { camera, reason: "the workcell has no such camera".into() })?;
         let image = render_seeded(&RenderScene::of_world(&self.world), cam, &self.noise, &mut self.rng);
-        Ok(DepthFrame {
+        Ok(CameraFrame {
             camera,
             time: self.world.time(),
             width: image.width,

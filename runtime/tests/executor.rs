@@ -11,7 +11,7 @@ use drape_robot::{CameraRole, Robot, Workcell};
 use drape_runtime::perception::{ConfigurationEvidence, ShapeEvidence, Source};
 use drape_runtime::trace::{Record, read_trace};
 use drape_runtime::{
-    BackendError, DepthFrame, Execution, Executor, ExecutorOptions, Gates, GripperState, Library, Outcome, Refusal,
+    BackendError, CameraFrame, Execution, Executor, ExecutorOptions, Gates, GripperState, Library, Outcome, Refusal,
     RobotBackend, RobotState, Tolerances, TraceWriter, bind,
 };
 use support::Envelope;
@@ -77,7 +77,7 @@ impl RobotBackend for Mock {
         self.time += 0.5;
         Ok(g)
     }
-    fn depth_frame(&mut self, camera: CameraRole) -> Result<DepthFrame, BackendError> {
+    fn depth_frame(&mut self, camera: CameraRole) -> Result<CameraFrame, BackendError> {
         let cam = self.workcell.camera(camera).unwrap();
         let (w, h) = (cam.intrinsics.width, cam.intrinsics.height);
         let mut depth = vec![0u16; (w * h) as usize];
@@ -89,7 +89,7 @@ impl RobotBackend for Mock {
                 }
             }
         }
-        Ok(DepthFrame { camera, time: self.time, width: w, height: h, depth_mm: depth })
+        Ok(CameraFrame { camera, time: self.time, width: w, height: h, depth_mm: depth })
     }
     fn hold(&mut self) -> Result<(), BackendError> {
         self.held = true;

@@ -10,7 +10,7 @@ use drape_core::{Arm, Configuration, Shape, StrategyId};
 use drape_robot::CameraRole;
 use drape_runtime::sim::{GraspTruth, SimBackend, SimScene, prepare};
 use drape_runtime::{
-    BackendError, DepthFrame, Executor, ExecutorOptions, GripperState, Library, Outcome, RobotBackend, RobotState,
+    BackendError, CameraFrame, Executor, ExecutorOptions, GripperState, Library, Outcome, RobotBackend, RobotState,
     Tolerances, TraceWriter,
 };
 
@@ -44,7 +44,7 @@ impl RobotBackend for Recorded {
         self.gripper_commands.push((arms.to_vec(), c));
         self.sim.grippers(arms, c, tol)
     }
-    fn depth_frame(&mut self, camera: CameraRole) -> Result<DepthFrame, BackendError> {
+    fn depth_frame(&mut self, camera: CameraRole) -> Result<CameraFrame, BackendError> {
         self.sim.depth_frame(camera)
     }
     fn hold(&mut self) -> Result<(), BackendError> {

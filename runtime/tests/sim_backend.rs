@@ -190,7 +190,7 @@ fn the_live_segmentation_finds_the_garment_the_renderer_sees() {
     for role in [CameraRole::Shape, CameraRole::Configuration] {
         let camera = cell.camera(role).unwrap();
         let image = noise_free(&b, camera);
-        let frame = drape_runtime::backend::DepthFrame {
+        let frame = drape_runtime::backend::CameraFrame {
             camera: role,
             time: 0.0,
             width: image.width,

@@ -12,7 +12,7 @@ use drape_compiler::{Options, Target, compile};
 use drape_core::Arm;
 use drape_robot::CameraRole;
 use drape_runtime::{
-    BackendError, DepthFrame, Executor, ExecutorOptions, FineTuneMode, GripperState, Library, Outcome, RobotBackend,
+    BackendError, CameraFrame, Executor, ExecutorOptions, FineTuneMode, GripperState, Library, Outcome, RobotBackend,
     RobotState, Tolerances, TraceWriter,
 };
 
@@ -64,7 +64,7 @@ impl RobotBackend for Counting {
         self.commands += 1;
         Ok(GripperState { opening: 1.0, gripping: false, moving: false })
     }
-    fn depth_frame(&mut self, _: CameraRole) -> Result<DepthFrame, BackendError> {
+    fn depth_frame(&mut self, _: CameraRole) -> Result<CameraFrame, BackendError> {
         Err(BackendError::Disconnected("no camera".into()))
     }
     fn hold(&mut self) -> Result<(), BackendError> {
@@ -172,7 +172,7 @@ impl RobotBackend for Recording {
         self.sent.push(Sent::Gripper);
         self.inner.gripper(arm, c, tol)
     }
-    fn depth_frame(&mut self, c: CameraRole) -> Result<DepthFrame, BackendError> {
+    fn depth_frame(&mut self, c: CameraRole) -> Result<CameraFrame, BackendError> {
         self.inner.depth_frame(c)
     }
     fn hold(&mut self) -> Result<(), BackendError> {

@@ -18,7 +18,7 @@ use super::convert::{self, GripperReport, RobotEnable};
 use super::msg::baxter_core_msgs::{AssemblyState, EndEffectorCommand, JointCommand};
 use super::msg::sensor_msgs::{Image, JointState};
 use super::msg::std_msgs::Float64;
-use crate::backend::{BackendError, DepthFrame, GripperState, RobotBackend, RobotState, Tolerances};
+use crate::backend::{BackendError, CameraFrame, GripperState, RobotBackend, RobotState, Tolerances};
 
 /// Why [`RosBackend::connect`] failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -60,7 +60,7 @@ struct Shared {
     joints: PerArm<Option<Stamped<Joints>>>,
     grippers: PerArm<Option<Stamped<GripperReport>>>,
     robot: Option<Stamped<RobotEnable>>,
-    depth: Vec<(CameraRole, Stamped<Result<DepthFrame, String>>)>,
+    depth: Vec<(CameraRole, Stamped<Result<CameraFrame, String>>)>,
     /// The last malformed state message, reported once as a disconnection.
     bad_state: Option<String>,
     /// When the master last answered, and its last error.
@@ -641,7 +641,7 @@ impl RobotBackend for RosBackend {
         self.gripper_inner(arm, command, tolerances)
     }
 
-    fn depth_frame(&mut self, camera: CameraRole) -> Result<DepthFrame, BackendError> {
+    fn depth_frame(&mut self, camera: CameraRole) -> Result<CameraFrame, BackendError> {
         let Some(topic) = self.config.depth_topic(camera).map(str::to_string) else {
             return Err(BackendError::Camera {
                 camera,

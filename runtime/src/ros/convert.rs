@@ -7,7 +7,7 @@ use drape_robot::{DOF, Joints};
 
 use super::msg::baxter_core_msgs::{AssemblyState, EndEffectorState, JointCommand};
 use super::msg::sensor_msgs::{Image, JointState};
-use crate::backend::{DepthFrame, GripperState};
+use crate::backend::{CameraFrame, GripperState};
 
 /// Baxter's joint name suffixes in drape's joint order (the description's: s0 s1 e0 e1 w0 w1 w2).
 pub const JOINT_SUFFIXES: [&str; DOF] = ["s0", "s1", "e0", "e1", "w0", "w1", "w2"];
@@ -172,7 +172,7 @@ impl GripperReport {
 
 /// Decodes a depth image: `16UC1` (millimetres; `mono16`, as some drivers label it, alike) or `32FC1` (metres; NaN, infinite, negative or
 /// beyond 65.535 m read as 0 = no reading), either byte order, any row padding.
-pub fn depth_frame(image: &Image, camera: CameraRole) -> Result<DepthFrame, String> {
+pub fn depth_frame(image: &Image, camera: CameraRole) -> Result<CameraFrame, String> {
     let (w, h) = (image.width as usize, image.height as usize);
     let bytes_per_pixel = match image.encoding.as_str() {
         "16UC1" | "mono16" => 2,
@@ -213,7 +213,7 @@ pub fn depth_frame(image: &Image, camera: CameraRole) -> Result<DepthFrame, Stri
             }));
         }
     }
-    Ok(DepthFrame { camera, time: seconds(image.header.stamp), width: image.width, height: image.height, depth_mm })
+    Ok(CameraFrame { camera, time: seconds(image.header.stamp), width: image.width, height: image.height, depth_mm })
 }
 
 /// Where the trajectory puts `arm` at `t` seconds: linear in joint space between waypoints
