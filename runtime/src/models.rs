@@ -11,24 +11,88 @@
 //! `--models DIR` holds `DIR/garnet/` and `DIR/kcnet/`, each a model folder as
 //! `drape perception train --out` writes (a card and its weights).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
 use drape_core::Arm;
 
+use drape_perception::card::ModelError;
 use drape_perception::gsm::{ContinuousPerception, Decision};
-use drape_perception::onnx::{OnnxGarNet, OnnxKcNet};
+use drape_perception::onnx::{InferError, OnnxGarNet, OnnxKcNet};
 use drape_perception::preprocess::{DepthEncoding, DepthFrame, Mask};
 use drape_robot::{Camera, CameraRole, CollisionModel, PlacedRobot, Robot, Workcell};
 use drape_sim::camera::{DepthImage, Noise, RenderScene, render};
 
-use crate::backend::{self, RobotBackend};
+use crate::backend::{self, BackendError, RobotBackend};
 use crate::binding::Gates;
 use crate::finetune::FineTuneOptions;
 use crate::perception::{ConfigurationEvidence, ShapeEvidence, Source};
 use crate::run::Perceiver;
 use crate::sim::SimScene;
+
+/// Why the networks could not recognise the garment; whenever one is returned, nothing has moved.
+#[derive(Debug, thiserror::Error)]
+pub enum PerceptionError {
+    /// A model folder could not be loaded.
+    #[error("cannot load {network} from {}: {source}", dir.display())]
+    Load {
+        /// `GarNet` or `KCNet`.
+        network: &'static str,
+        /// The model folder.
+        dir: PathBuf,
+        /// Why.
+        source: ModelError,
+    },
+    /// The GarNet card has no GSM regions to decide with.
+    #[error("the GarNet card in {} has no GSM regions; train it with `drape perception train`", .0.display())]
+    NoGsmRegions(PathBuf),
+    /// GarNet or the GSM rule refused a frame.
+    #[error("GarNet failed on a frame: {0}")]
+    GarNet(InferError),
+    /// KCNet refused the configuration frame.
+    #[error("KCNet failed: {0}")]
+    KcNet(InferError),
+    /// The workcell lacks a camera perception needs.
+    #[error("the workcell has no {0:?} camera")]
+    NoCamera(CameraRole),
+    /// A camera gave no usable frame.
+    #[error("{} camera: {source}", camera_name(*.camera))]
+    Camera {
+        /// Which.
+        camera: CameraRole,
+        /// Why.
+        source: BackendError,
+    },
+    /// A frame whose size and depth values disagree.
+    #[error("the {camera:?} camera sent a {width}x{height} image with {values} depth values")]
+    BadFrame {
+        /// Which.
+        camera: CameraRole,
+        /// Its width, pixels.
+        width: u32,
+        /// Its height, pixels.
+        height: u32,
+        /// How many depth values it held.
+        values: usize,
+    },
+    /// The robot's state could not be read.
+    #[error("cannot read the robot's state: {0}")]
+    State(BackendError),
+    /// No gripper holds the garment.
+    #[error("no gripper reports holding the garment: lift it first")]
+    NotHeld,
+    /// Both grippers hold it.
+    #[error("both grippers report holding: perception needs the garment hanging from one")]
+    HeldByBoth,
+}
+
+fn camera_name(camera: CameraRole) -> &'static str {
+    match camera {
+        CameraRole::Shape => "shape",
+        CameraRole::Configuration => "configuration",
+    }
+}
 
 /// GarNet + KCNet on the CPU.
 pub struct ModelPerceiver {
@@ -37,7 +101,7 @@ pub struct ModelPerceiver {
     rule: ContinuousPerception,
     labels: Vec<String>,
     rng: rand_chacha::ChaCha8Rng,
-    error: Option<String>,
+    error: Option<PerceptionError>,
 }
 
 /// A camera's millimetre depth as the networks' preprocessing reads it.
@@ -58,14 +122,12 @@ fn frame_of(image: &DepthImage) -> (DepthFrame, Mask) {
 
 impl ModelPerceiver {
     /// Loads `dir/garnet` and `dir/kcnet`; `seed` drives the camera noise.
-    pub fn load(dir: &Path, seed: u64) -> Result<ModelPerceiver, String> {
-        let garnet = OnnxGarNet::load(&dir.join("garnet"))
-            .map_err(|e| format!("cannot load GarNet from {}: {e}", dir.join("garnet").display()))?;
-        let kcnet = OnnxKcNet::load(&dir.join("kcnet"))
-            .map_err(|e| format!("cannot load KCNet from {}: {e}", dir.join("kcnet").display()))?;
-        let regions = garnet.card().gsm.clone().ok_or_else(|| {
-            format!("the GarNet card in {} has no GSM regions; train it with `drape perception train`", dir.display())
-        })?;
+    pub fn load(dir: &Path, seed: u64) -> Result<ModelPerceiver, PerceptionError> {
+        let load = |network, sub: PathBuf| move |source| PerceptionError::Load { network, dir: sub, source };
+        let (garnet_dir, kcnet_dir) = (dir.join("garnet"), dir.join("kcnet"));
+        let garnet = OnnxGarNet::load(&garnet_dir).map_err(load("GarNet", garnet_dir.clone()))?;
+        let kcnet = OnnxKcNet::load(&kcnet_dir).map_err(load("KCNet", kcnet_dir.clone()))?;
+        let regions = garnet.card().gsm.clone().ok_or_else(|| PerceptionError::NoGsmRegions(dir.to_path_buf()))?;
         let labels = regions.labels().into_iter().map(String::from).collect();
         Ok(ModelPerceiver {
             garnet,
@@ -80,22 +142,17 @@ impl ModelPerceiver {
     /// Feeds one shape-camera frame to GarNet and the GSM early-stop rule; `true` once the rule
     /// decided (or GarNet failed: [`Perceiver::shape`] then says why).
     pub fn shape_frame(&mut self, frame: &DepthFrame, mask: Option<&Mask>) -> bool {
-        match self
-            .garnet
-            .embed_frame(frame, mask)
-            .map_err(|e| e.to_string())
-            .and_then(|p| self.rule.feed_point(p).map_err(|e| e.to_string()))
-        {
+        match self.garnet.embed_frame(frame, mask).and_then(|p| self.rule.feed_point(p).map_err(InferError::from)) {
             Ok(d) => matches!(d, Decision::Decided { .. }),
             Err(e) => {
-                self.error = Some(format!("GarNet failed on a frame: {e}"));
+                self.error = Some(PerceptionError::GarNet(e));
                 true
             }
         }
     }
 
     /// The shape the frames fed so far decide.
-    pub fn decided_shape(&mut self) -> Result<ShapeEvidence, String> {
+    pub fn decided_shape(&mut self) -> Result<ShapeEvidence, PerceptionError> {
         if let Some(e) = self.error.take() {
             return Err(e);
         }
@@ -109,11 +166,9 @@ impl ModelPerceiver {
         mask: Option<&Mask>,
         shape: drape_core::Shape,
         gates: &Gates,
-    ) -> Result<ConfigurationEvidence, String> {
-        let p = self
-            .kcnet
-            .classify_frame(frame, mask, shape, gates.restrict_to_shape)
-            .map_err(|e| format!("KCNet failed: {e}"))?;
+    ) -> Result<ConfigurationEvidence, PerceptionError> {
+        let p =
+            self.kcnet.classify_frame(frame, mask, shape, gates.restrict_to_shape).map_err(PerceptionError::KcNet)?;
         Ok(ConfigurationEvidence::from_log_probs(&p.log_probs, gates.restrict_to_shape.then_some(shape)))
     }
 
@@ -130,13 +185,13 @@ impl ModelPerceiver {
         workcell: &Workcell,
         gates: &Gates,
         max_frames: usize,
-    ) -> Result<LiveRecognition, String> {
-        let state = backend.state().map_err(|e| format!("cannot read the robot's state: {e}"))?;
+    ) -> Result<LiveRecognition, PerceptionError> {
+        let state = backend.state().map_err(PerceptionError::State)?;
         let holding: Vec<Arm> = Arm::BOTH.into_iter().filter(|&a| state.grippers.get(a).gripping).collect();
         let arm = match holding.as_slice() {
             [arm] => *arm,
-            [] => return Err("no gripper reports holding the garment: lift it first".into()),
-            _ => return Err("both grippers report holding: perception needs the garment hanging from one".into()),
+            [] => return Err(PerceptionError::NotHeld),
+            _ => return Err(PerceptionError::HeldByBoth),
         };
         let holder = robot.arm(arm).fk(state.joints.get(arm)).translation.vector;
         let holder = [holder.x, holder.y, holder.z];
@@ -144,11 +199,13 @@ impl ModelPerceiver {
         // The robot does not move while it is perceived: its own body is placed once.
         let placed = CollisionModel::with_workcell(robot, workcell).robot_at(&state.joints.left, &state.joints.right);
         let region = HangingRegion { holder, table_top, robot: Some(&placed) };
-        let camera =
-            |role: CameraRole| workcell.camera(role).ok_or_else(|| format!("the workcell has no {role:?} camera"));
+        let camera = |role: CameraRole| workcell.camera(role).ok_or(PerceptionError::NoCamera(role));
+        let frame = |backend: &mut dyn RobotBackend, camera: CameraRole| {
+            backend.depth_frame(camera).map_err(|source| PerceptionError::Camera { camera, source })
+        };
         let mut latency_ms = Vec::new();
         for _ in 0..max_frames.max(1) {
-            let live = backend.depth_frame(CameraRole::Shape).map_err(|e| format!("shape camera: {e}"))?;
+            let live = frame(backend, CameraRole::Shape)?;
             // The frame is here: from now on to its vote is drape's latency.
             let arrived = Instant::now();
             let (frame, mask) = live_frame(&live, camera(CameraRole::Shape)?, &region)?;
@@ -161,8 +218,7 @@ impl ModelPerceiver {
         let shape = self.decided_shape()?;
         let configuration = match shape.shape {
             Some(s) => {
-                let live =
-                    backend.depth_frame(CameraRole::Configuration).map_err(|e| format!("configuration camera: {e}"))?;
+                let live = frame(backend, CameraRole::Configuration)?;
                 let (frame, mask) = live_frame(&live, camera(CameraRole::Configuration)?, &region)?;
                 self.configuration_of(&frame, Some(&mask), s, gates)?
             }
@@ -171,8 +227,13 @@ impl ModelPerceiver {
         Ok(LiveRecognition { arm, shape, configuration, latency_ms })
     }
 
-    fn image(&mut self, world: &drape_sim::World, workcell: &Workcell, role: CameraRole) -> Result<DepthImage, String> {
-        let camera = workcell.camera(role).ok_or_else(|| format!("the workcell has no {role:?} camera"))?;
+    fn image(
+        &mut self,
+        world: &drape_sim::World,
+        workcell: &Workcell,
+        role: CameraRole,
+    ) -> Result<DepthImage, PerceptionError> {
+        let camera = workcell.camera(role).ok_or(PerceptionError::NoCamera(role))?;
         Ok(render(&RenderScene::of_world(world), camera, &Noise::XTION, &mut self.rng))
     }
 }
@@ -260,15 +321,14 @@ fn live_frame(
     live: &backend::CameraFrame,
     camera: &Camera,
     region: &HangingRegion<'_>,
-) -> Result<(DepthFrame, Mask), String> {
+) -> Result<(DepthFrame, Mask), PerceptionError> {
     if live.depth_mm.len() != (live.width as usize) * (live.height as usize) || live.width == 0 {
-        return Err(format!(
-            "the {:?} camera sent a {}x{} image with {} depth values",
-            live.camera,
-            live.width,
-            live.height,
-            live.depth_mm.len()
-        ));
+        return Err(PerceptionError::BadFrame {
+            camera: live.camera,
+            width: live.width,
+            height: live.height,
+            values: live.depth_mm.len(),
+        });
     }
     let frame = millimetres(live.width, live.height, &live.depth_mm);
     Ok((frame, hanging_mask(live, camera, region)))
@@ -296,7 +356,7 @@ impl Perceiver for ModelPerceiver {
         }
     }
 
-    fn shape(&mut self, _: &SimScene) -> Result<ShapeEvidence, String> {
+    fn shape(&mut self, _: &SimScene) -> Result<ShapeEvidence, PerceptionError> {
         self.decided_shape()
     }
 
@@ -307,7 +367,7 @@ impl Perceiver for ModelPerceiver {
         workcell: &Workcell,
         shape: &ShapeEvidence,
         gates: &Gates,
-    ) -> Result<ConfigurationEvidence, String> {
+    ) -> Result<ConfigurationEvidence, PerceptionError> {
         // Without a shape there is nothing to condition KCNet on; the binding refuses anyway.
         let Some(s) = shape.shape else {
             return Ok(ConfigurationEvidence {

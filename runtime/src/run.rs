@@ -14,7 +14,7 @@ use crate::backend::RobotBackend;
 use crate::binding::{Gates, bind};
 use crate::executor::{Executor, ExecutorOptions, Outcome};
 use crate::library::Library;
-use crate::models::ModelPerceiver;
+use crate::models::{ModelPerceiver, PerceptionError};
 use crate::perception::{ConfigurationEvidence, ShapeEvidence, Source};
 use crate::sim::{SimBackend, SimScene, prepare, prepare_observed};
 use crate::trace::{Record, TraceError, TraceWriter};
@@ -175,7 +175,7 @@ pub trait Perceiver {
     fn lift_frame(&mut self, world: &drape_sim::World, workcell: &Workcell) -> bool;
 
     /// The shape, after the lift.
-    fn shape(&mut self, scene: &SimScene) -> Result<ShapeEvidence, String>;
+    fn shape(&mut self, scene: &SimScene) -> Result<ShapeEvidence, PerceptionError>;
 
     /// The configuration of the hanging, settled garment.
     fn configuration(
@@ -185,7 +185,7 @@ pub trait Perceiver {
         workcell: &Workcell,
         shape: &ShapeEvidence,
         gates: &Gates,
-    ) -> Result<ConfigurationEvidence, String>;
+    ) -> Result<ConfigurationEvidence, PerceptionError>;
 }
 
 /// The simulator's ground truth.
@@ -202,7 +202,7 @@ impl Perceiver for Oracle {
     fn lift_frame(&mut self, _: &drape_sim::World, _: &Workcell) -> bool {
         true
     }
-    fn shape(&mut self, scene: &SimScene) -> Result<ShapeEvidence, String> {
+    fn shape(&mut self, scene: &SimScene) -> Result<ShapeEvidence, PerceptionError> {
         Ok(oracle_evidence(scene).0)
     }
     fn configuration(
@@ -212,7 +212,7 @@ impl Perceiver for Oracle {
         _: &Workcell,
         _: &ShapeEvidence,
         _: &Gates,
-    ) -> Result<ConfigurationEvidence, String> {
+    ) -> Result<ConfigurationEvidence, PerceptionError> {
         Ok(oracle_evidence(scene).1)
     }
 }

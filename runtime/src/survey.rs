@@ -456,7 +456,9 @@ fn run_one(
     };
     // Each run its own perceiver: the GSM rule keeps state, and the camera noise is the run's.
     let perceiver: Result<Box<dyn Perceiver>, String> = match &opts.models {
-        Some(dir) => ModelPerceiver::load(dir, job.seed).map(|m| Box::new(m) as Box<dyn Perceiver>),
+        Some(dir) => {
+            ModelPerceiver::load(dir, job.seed).map(|m| Box::new(m) as Box<dyn Perceiver>).map_err(|e| e.to_string())
+        }
         None => Ok(Box::new(Oracle)),
     };
     let result = perceiver.and_then(|mut perceiver| {

@@ -31,7 +31,7 @@ impl Perceiver for Undecided {
         self.heights.push(world.gripper_pose(Arm::Right).translation.vector.z);
         false
     }
-    fn shape(&mut self, _: &SimScene) -> Result<ShapeEvidence, String> {
+    fn shape(&mut self, _: &SimScene) -> Result<ShapeEvidence, drape_runtime::models::PerceptionError> {
         Ok(ShapeEvidence { source: Source::Models, shape: None, vote_share: 0.0, frames: self.frames })
     }
     fn configuration(
@@ -41,7 +41,7 @@ impl Perceiver for Undecided {
         _: &Workcell,
         _: &ShapeEvidence,
         _: &Gates,
-    ) -> Result<ConfigurationEvidence, String> {
+    ) -> Result<ConfigurationEvidence, drape_runtime::models::PerceptionError> {
         Ok(ConfigurationEvidence { source: Source::Models, probabilities: vec![0.02; 50], restricted_to: None })
     }
 }

@@ -236,7 +236,8 @@ fn the_models_recognise_from_the_backend_cameras_frame_by_frame() {
         .gripper(Arm::Right, drape_compiler::plan::GripperCommand::Open, &drape_runtime::Tolerances::default())
         .unwrap();
     let e = perceiver.recognise_live(&mut empty, &robot, &cell, &gates, 12).unwrap_err();
-    assert!(e.contains("no gripper reports holding"), "{e}");
+    assert!(matches!(e, drape_runtime::models::PerceptionError::NotHeld), "{e}");
+    assert!(e.to_string().contains("no gripper reports holding"), "{e}");
 }
 
 #[test]
