@@ -598,11 +598,6 @@ fn check(tol: &Tolerances) -> Result<(), BackendError> {
     }
 }
 
-/// This computer's clock, seconds since the Unix epoch: what ROS time is without simulated time.
-fn wall_clock() -> f64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
-}
-
 fn on_joint_state(state: &State, m: &JointState) {
     let now = Instant::now();
     let stamp = convert::seconds(m.header.stamp);
@@ -649,7 +644,9 @@ impl RobotBackend for RosBackend {
             });
         };
         let asked = Instant::now();
-        let asked_stamp = wall_clock();
+        // ROS time: the wall clock, or the simulator's clock under `/use_sim_time` (Gazebo), as
+        // the camera drivers stamp their images.
+        let asked_stamp = convert::seconds(self.ros.now());
         let deadline = asked + Duration::from_secs_f64(self.config.depth_timeout);
         let mut g = lock(&self.state);
         // The stamp of the newest frame that came too early, to say why none was taken.
