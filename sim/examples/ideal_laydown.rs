@@ -11,7 +11,9 @@
 //! seeds FIRST.. (`GarmentSpec::random`), each dropped once (its seed is the drop's). With
 //! `FRACTION=F` the edge is held at F of the points' flat distance (default 0.9, about where
 //! `stretch to 100% of span` holds it: a towel edge hangs 86-91% of its length). With `PNG=DIR`,
-//! the top view after each run goes to DIR.
+//! the top view after each run goes to DIR. With `FLING=SPEED` (m/s, mean) a fling replaces the
+//! drag: forward by `FLING_X` (0.30 m) and up by `FLING_Z` (0.10 m), then back and down onto the
+//! near edge at `FLING_BACK` (1.0) times the speed.
 
 use std::sync::Arc;
 
@@ -128,9 +130,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let (y0, x0, z0) = (0.055, 0.65, 0.45);
             move_both(&mut world, [[x0, y0 + half, z0], [x0, y0 - half, z0]], 0.2)?;
             world.advance(2.0)?;
-            move_both(&mut world, [[x0 + 0.30, y0 + half, z0 - 0.05], [x0 + 0.30, y0 - half, z0 - 0.05]], 0.1)?;
             let end = [near + 0.08, top + 0.03];
-            move_both(&mut world, [[end[0], y0 + half, end[1]], [end[0], y0 - half, end[1]]], 0.1)?;
+            if let Ok(speed) = std::env::var("FLING") {
+                // A fling: forward and up fast, then back and down onto the near edge.
+                let speed: f64 = speed.parse()?;
+                let (fx, fz) = (
+                    std::env::var("FLING_X").map_or(Ok(0.30), |f| f.parse())?,
+                    std::env::var("FLING_Z").map_or(Ok(0.10), |f| f.parse())?,
+                );
+                let back: f64 = std::env::var("FLING_BACK").map_or(Ok(1.0), |f| f.parse())?;
+                move_both(&mut world, [[x0 + fx, y0 + half, z0 + fz], [x0 + fx, y0 - half, z0 + fz]], speed)?;
+                move_both(&mut world, [[end[0], y0 + half, end[1]], [end[0], y0 - half, end[1]]], speed * back)?;
+            } else {
+                move_both(&mut world, [[x0 + 0.30, y0 + half, z0 - 0.05], [x0 + 0.30, y0 - half, z0 - 0.05]], 0.1)?;
+                move_both(&mut world, [[end[0], y0 + half, end[1]], [end[0], y0 - half, end[1]]], 0.1)?;
+            }
             world.open_gripper(Arm::Left)?;
             world.open_gripper(Arm::Right)?;
             world.advance(0.5)?;
