@@ -530,6 +530,32 @@ pub fn cross_validate_garnet(
     Ok(GarNetReport { target, folds: out })
 }
 
+/// A saved GarNet evaluated on the videos of `instances` (all when empty), with the model's own GSM
+/// regions: the report of one fold, held out from nothing (`drape perception eval --model`).
+pub fn evaluate_saved_garnet(
+    model: &GarNetModel,
+    dir: &Path,
+    manifest: &Manifest,
+    target: GarNetTarget,
+    instances: &[u8],
+    events: &mut dyn FnMut(Event),
+) -> Result<GarNetReport, EvalError> {
+    let regions = model
+        .card()
+        .gsm
+        .clone()
+        .ok_or_else(|| data_err(dir, "the model card has no GSM regions; retrain the model".into()))?;
+    let recs: Vec<_> = garnet_records(manifest, target)
+        .into_iter()
+        .filter(|r| instances.is_empty() || instances.contains(&manifest.records[r.0].instance))
+        .collect();
+    let (test_points, videos) = evaluate_garnet(model, dir, manifest, &recs, events)?;
+    Ok(GarNetReport {
+        target,
+        folds: vec![GarNetFold { held_out: None, regions, test_points, videos, epoch_losses: vec![] }],
+    })
+}
+
 /// One KCNet test image's outcome.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct StillOutcome {
@@ -649,6 +675,22 @@ pub fn evaluate_kcnet(
         out.push(StillOutcome { truth, unrestricted: p.id, restricted });
     }
     Ok(out)
+}
+
+/// A saved KCNet evaluated on the images of `instances` (all when empty): the report of one fold,
+/// held out from nothing (`drape perception eval --model`).
+pub fn evaluate_saved_kcnet(
+    model: &KcNetModel,
+    dir: &Path,
+    manifest: &Manifest,
+    instances: &[u8],
+    events: &mut dyn FnMut(Event),
+) -> Result<KcNetReport, EvalError> {
+    let recs: Vec<_> = kcnet_records(manifest)
+        .into_iter()
+        .filter(|r| instances.is_empty() || instances.contains(&manifest.records[r.0].instance))
+        .collect();
+    Ok(KcNetReport { folds: vec![(None, evaluate_kcnet(model, dir, manifest, &recs, events)?)] })
 }
 
 /// Leave-one-instance-out cross-validation of KCNet.
