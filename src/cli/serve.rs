@@ -107,7 +107,7 @@ pub fn run(args: ServeArgs, workcell: Option<&Path>, format: Format) -> Exit {
         ..SimBaxterConfig::default()
     };
     if let Err(e) = config.validate() {
-        return usage(e);
+        return usage(e.to_string());
     }
     eprintln!("preparing {scene} at the start of {id}");
     let opts = RunOptions::default();

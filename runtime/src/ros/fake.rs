@@ -25,8 +25,9 @@ use serde::{Deserialize, Serialize};
 
 use super::RosConfig;
 use super::msg::sensor_msgs::Image;
-use super::node::{self, Body, DepthJob, DepthOut, GripperSim, Model, Motion, NodeConfig};
+use super::node::{self, Body, DepthJob, DepthOut, GripperSim, Model, Motion, NodeConfig, NodeError};
 pub use super::node::{BAXTER_VELOCITY_LIMITS, Received, Switch, switches_from_stdin};
+use crate::backend::BackendError;
 
 /// How the fake behaves.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -124,15 +125,15 @@ struct FakeBody {
 }
 
 impl Body for FakeBody {
-    fn close(&mut self, model: &Model, arm: Arm) -> Result<bool, String> {
+    fn close(&mut self, model: &Model, arm: Arm) -> Result<bool, BackendError> {
         Ok(model.grippers.get(arm).object)
     }
 
-    fn open(&mut self, _: Arm) -> Result<(), String> {
+    fn open(&mut self, _: Arm) -> Result<(), BackendError> {
         Ok(())
     }
 
-    fn advance(&mut self, model: &mut Model, dt: f64, motion: &Motion) -> Result<(), String> {
+    fn advance(&mut self, model: &mut Model, dt: f64, motion: &Motion) -> Result<(), BackendError> {
         node::step(model, dt, motion);
         Ok(())
     }
@@ -154,10 +155,13 @@ pub fn run(
     config: FakeConfig,
     switches: Receiver<Switch>,
     report: impl Fn(&Received) + Send + Sync + 'static,
-) -> Result<(), String> {
+) -> Result<(), NodeError> {
     for d in &config.depth {
         if !matches!(d.encoding.as_str(), "16UC1" | "32FC1") || d.width == 0 || d.height == 0 {
-            return Err(format!("depth topic {}: encoding must be 16UC1 or 32FC1 and the size non-zero", d.topic));
+            return Err(NodeError::Setting {
+                field: "depth",
+                message: format!("depth topic {}: encoding must be 16UC1 or 32FC1 and the size non-zero", d.topic),
+            });
         }
     }
     let node = NodeConfig {

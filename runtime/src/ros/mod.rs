@@ -45,5 +45,5 @@ mod status;
 pub use backend::{ConnectError, RosBackend};
 pub use config::{ConfigError, DepthTopic, MIN_COMMAND_RATE, RosConfig, SIDE};
 pub use convert::{RobotEnable, joint_names};
-pub use node::{LoopStats, Stopped, camera_info_topic};
+pub use node::{LoopStats, NodeError, Stopped, UnknownSwitch, camera_info_topic};
 pub use status::{CommandTopic, RobotStatus, TopicStatus, status};

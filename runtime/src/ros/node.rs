@@ -22,6 +22,7 @@ use super::convert::{ELECTRIC_GRIPPER_ID, JOINT_SUFFIXES, joint_names};
 use super::msg::baxter_core_msgs::{AssemblyState, EndEffectorCommand, EndEffectorState, JointCommand};
 use super::msg::sensor_msgs::{CameraInfo, Image, JointState};
 use super::msg::std_msgs;
+use crate::backend::BackendError;
 
 /// Baxter's joint speed limits from its URDF (`baxter_description`), rad/s, drape's joint order.
 pub const BAXTER_VELOCITY_LIMITS: Joints = [1.5, 1.5, 1.5, 1.5, 4.0, 4.0, 4.0];
@@ -49,10 +50,60 @@ pub enum Switch {
     Exit,
 }
 
+/// Why a Baxter node (the fake or the simulated one) could not start, or stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    /// A setting is out of range; the message names it and its range.
+    #[error("{message}")]
+    Setting {
+        /// The setting.
+        field: &'static str,
+        /// What is wrong and what is allowed.
+        message: String,
+    },
+    /// The ROS master could not be reached.
+    #[error("cannot reach the ROS master: {0}")]
+    Master(String),
+    /// A topic could not be subscribed to or advertised.
+    #[error("topic {topic}: {message}")]
+    Topic {
+        /// The topic.
+        topic: String,
+        /// What ROS said.
+        message: String,
+    },
+    /// A thread of the node could not be started.
+    #[error("cannot start the {thread}: {source}")]
+    Thread {
+        /// Which thread.
+        thread: &'static str,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The simulated robot or its cloth failed.
+    #[error("the simulated robot failed: {0}")]
+    Body(#[from] crate::backend::BackendError),
+}
+
+impl NodeError {
+    fn topic(topic: &str) -> impl FnOnce(rosrust::error::Error) -> NodeError + '_ {
+        move |e| NodeError::Topic { topic: topic.to_string(), message: e.to_string() }
+    }
+}
+
+/// A line that names no [`Switch`].
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "unknown switch {0:?}; use `freeze`, `resume`, `cameras off`, `cameras on`, `object present`, `object absent`, \
+     `disable`, `estop`, `enable` or `exit`"
+)]
+pub struct UnknownSwitch(pub String);
+
 impl Switch {
     /// Parses `freeze`, `resume`, `cameras off`, `cameras on`, `object present`, `object absent`,
     /// `disable`, `estop`, `enable`, `exit`.
-    pub fn parse(line: &str) -> Result<Switch, String> {
+    pub fn parse(line: &str) -> Result<Switch, UnknownSwitch> {
         match line.split_whitespace().collect::<Vec<_>>().as_slice() {
             ["freeze"] => Ok(Switch::Freeze),
             ["resume"] => Ok(Switch::Resume),
@@ -64,10 +115,7 @@ impl Switch {
             ["estop"] => Ok(Switch::Estop),
             ["enable"] => Ok(Switch::Enable),
             ["exit"] => Ok(Switch::Exit),
-            _ => Err(format!(
-                "unknown switch {line:?}; use `freeze`, `resume`, `cameras off`, `cameras on`, `object present`, \
-                 `object absent`, `disable`, `estop`, `enable` or `exit`"
-            )),
+            _ => Err(UnknownSwitch(line.to_string())),
         }
     }
 }
@@ -89,7 +137,7 @@ pub fn switches_from_stdin(tx: Sender<Switch>, warn: impl Fn(&str) + Send + 'sta
                         return;
                     }
                 }
-                Err(e) => warn(&e),
+                Err(e) => warn(&e.to_string()),
             }
         }
         let _ = tx.send(Switch::Exit);
@@ -493,11 +541,11 @@ pub(crate) type DepthJob = Box<dyn FnOnce() -> Vec<DepthOut> + Send>;
 pub(crate) trait Body {
     /// The gripper of `arm` starts closing (`model.grippers.get(arm).object` says whether the
     /// `object` switch lets it meet anything): whether its fingers will meet something.
-    fn close(&mut self, model: &Model, arm: Arm) -> Result<bool, String>;
+    fn close(&mut self, model: &Model, arm: Arm) -> Result<bool, BackendError>;
     /// The gripper of `arm` starts opening.
-    fn open(&mut self, arm: Arm) -> Result<(), String>;
+    fn open(&mut self, arm: Arm) -> Result<(), BackendError>;
     /// Moves the robot (with [`step`]) and the world by `dt` seconds.
-    fn advance(&mut self, model: &mut Model, dt: f64, motion: &Motion) -> Result<(), String>;
+    fn advance(&mut self, model: &mut Model, dt: f64, motion: &Motion) -> Result<(), BackendError>;
     /// What the cameras see now, to render off the control loop.
     fn depth_job(&mut self) -> DepthJob;
 }
@@ -589,17 +637,19 @@ pub(crate) fn serve(
     switches: Receiver<Switch>,
     report: impl Fn(&Received) + Send + Sync + 'static,
     ready: impl FnOnce(),
-) -> Result<LoopStats, String> {
+) -> Result<LoopStats, NodeError> {
     if !(config.rate.is_finite() && config.rate >= 1.0 && config.depth_rate.is_finite() && config.depth_rate >= 0.0) {
-        return Err(format!("rate {} Hz must be >= 1 and depth rate {} Hz >= 0", config.rate, config.depth_rate));
+        return Err(NodeError::Setting {
+            field: "rate",
+            message: format!("rate {} Hz must be >= 1 and depth rate {} Hz >= 0", config.rate, config.depth_rate),
+        });
     }
-    let ros = Arc::new(Ros::new(&config.node_name).map_err(|e| format!("cannot reach the ROS master: {e}"))?);
+    let ros = Arc::new(Ros::new(&config.node_name).map_err(|e| NodeError::Master(e.to_string()))?);
     let p = config.topic_prefix.trim_end_matches('/').to_string();
     let ros_config = RosConfig::default().with_topic_prefix(&p);
     let model = Arc::new(Mutex::new(model));
     let report = Arc::new(report);
     let started = Instant::now();
-    let fail = |e: rosrust::error::Error| e.to_string();
 
     let mut subs = Vec::new();
     for a in Arm::BOTH {
@@ -617,7 +667,7 @@ pub(crate) fn serve(
                     accepted,
                 });
             })
-            .map_err(fail)?,
+            .map_err(NodeError::topic(&topic))?,
         );
         let (w, r) = (Arc::clone(&model), Arc::clone(&report));
         let topic = RosConfig::arm_topic(&ros_config.speed_ratio_topic, a);
@@ -629,7 +679,7 @@ pub(crate) fn serve(
                 }
                 r(&Received::SpeedRatio { t: started.elapsed().as_secs_f64(), arm: a, ratio: m.data, accepted });
             })
-            .map_err(fail)?,
+            .map_err(NodeError::topic(&topic))?,
         );
         let (w, r) = (Arc::clone(&model), Arc::clone(&report));
         let topic = RosConfig::arm_topic(&ros_config.gripper_command_topic, a);
@@ -647,7 +697,7 @@ pub(crate) fn serve(
                     accepted,
                 });
             })
-            .map_err(fail)?,
+            .map_err(NodeError::topic(&topic))?,
         );
     }
     let (control_tx, control_rx): (Sender<Switch>, Receiver<Switch>) = std::sync::mpsc::channel();
@@ -660,25 +710,27 @@ pub(crate) fn serve(
             }
             Err(e) => eprintln!("{e}"),
         })
-        .map_err(fail)?
+        .map_err(NodeError::topic(&topic))?
     };
     subs.push(control);
 
-    let joint_pub = ros.publish::<JointState>(&ros_config.joint_states_topic, 4).map_err(fail)?;
-    let robot_pub = ros.publish::<AssemblyState>(&ros_config.robot_state_topic, 4).map_err(fail)?;
-    let gripper_pubs = PerArm {
-        left: ros
-            .publish::<EndEffectorState>(&RosConfig::arm_topic(&ros_config.gripper_state_topic, Arm::Left), 4)
-            .map_err(fail)?,
-        right: ros
-            .publish::<EndEffectorState>(&RosConfig::arm_topic(&ros_config.gripper_state_topic, Arm::Right), 4)
-            .map_err(fail)?,
+    let joint_pub = ros
+        .publish::<JointState>(&ros_config.joint_states_topic, 4)
+        .map_err(NodeError::topic(&ros_config.joint_states_topic))?;
+    let robot_pub = ros
+        .publish::<AssemblyState>(&ros_config.robot_state_topic, 4)
+        .map_err(NodeError::topic(&ros_config.robot_state_topic))?;
+    let gripper_pub = |arm| {
+        let topic = RosConfig::arm_topic(&ros_config.gripper_state_topic, arm);
+        ros.publish::<EndEffectorState>(&topic, 4).map_err(NodeError::topic(&topic))
     };
+    let gripper_pubs = PerArm { left: gripper_pub(Arm::Left)?, right: gripper_pub(Arm::Right)? };
     let mut depth_pubs = Vec::new();
     for topic in &config.depth_topics {
         let topic = format!("{p}{topic}");
-        let image = ros.publish::<Image>(&topic, 1).map_err(fail)?;
-        let info = ros.publish::<CameraInfo>(&camera_info_topic(&topic), 1).map_err(fail)?;
+        let image = ros.publish::<Image>(&topic, 1).map_err(NodeError::topic(&topic))?;
+        let info_topic = camera_info_topic(&topic);
+        let info = ros.publish::<CameraInfo>(&info_topic, 1).map_err(NodeError::topic(&info_topic))?;
         depth_pubs.push((image, info));
     }
     let mut cameras = Cameras::start(depth_pubs)?;
@@ -699,7 +751,7 @@ pub(crate) fn serve(
                     std::thread::sleep(Duration::from_millis(250));
                 }
             })
-            .map_err(|e| format!("cannot start the master watchdog: {e}"))?;
+            .map_err(|source| NodeError::Thread { thread: "master watchdog", source })?;
     }
 
     ready();
@@ -845,7 +897,7 @@ struct Cameras {
 }
 
 impl Cameras {
-    fn start(publishers: DepthPublishers) -> Result<Cameras, String> {
+    fn start(publishers: DepthPublishers) -> Result<Cameras, NodeError> {
         let (tx, rx) = std::sync::mpsc::sync_channel::<(DepthJob, rosrust::Time)>(1);
         let thread = std::thread::Builder::new()
             .name("drape-node-cameras".into())
@@ -868,7 +920,7 @@ impl Cameras {
                 }
                 (frames, slowest, total)
             })
-            .map_err(|e| format!("cannot start the camera thread: {e}"))?;
+            .map_err(|source| NodeError::Thread { thread: "camera thread", source })?;
         Ok(Cameras { jobs: Some(tx), thread: Some(thread), skipped: 0 })
     }
 
@@ -1042,7 +1094,8 @@ mod tests {
     fn switches_parse_and_camera_info_sits_beside_the_image() {
         assert_eq!(Switch::parse(" object  absent "), Ok(Switch::Object(false)));
         assert_eq!(Switch::parse("freeze"), Ok(Switch::Freeze));
-        assert!(Switch::parse("explode").unwrap_err().contains("freeze"));
+        assert_eq!(Switch::parse("explode"), Err(UnknownSwitch("explode".into())));
+        assert!(Switch::parse("explode").is_err_and(|e| e.to_string().contains("`freeze`")));
         assert_eq!(camera_info_topic("/drape/shape_camera/depth/image_raw"), "/drape/shape_camera/depth/camera_info");
         let img = depth_image(2, 1, &[0, 1500], "32FC1", "cam");
         assert_eq!((img.step, img.data.len(), img.header.frame_id.as_str()), (8, 8, "cam"));

@@ -41,7 +41,10 @@ use serde::{Deserialize, Serialize};
 
 use super::RosConfig;
 use super::msg::sensor_msgs::{CameraInfo, RegionOfInterest};
-use super::node::{self, Body, DepthJob, DepthOut, GripperSim, LoopStats, Model, Motion, NodeConfig, Received, Switch};
+use super::node::{
+    self, Body, DepthJob, DepthOut, GripperSim, LoopStats, Model, Motion, NodeConfig, NodeError, Received, Switch,
+};
+use crate::backend::BackendError;
 use crate::run::RunError;
 use crate::sim::{GraspTruth, SimBackend, SimScene, prepare};
 
@@ -190,19 +193,19 @@ struct SimBody {
 }
 
 impl Body for SimBody {
-    fn close(&mut self, model: &Model, arm: Arm) -> Result<bool, String> {
+    fn close(&mut self, model: &Model, arm: Arm) -> Result<bool, BackendError> {
         // `object absent` (failure injection): the fingers close on nothing, the cloth stays put.
         if !model.grippers.get(arm).object {
             return Ok(false);
         }
-        self.backend.actuate(arm, GripperCommand::Close).map(|g| g.gripping).map_err(|e| e.to_string())
+        self.backend.actuate(arm, GripperCommand::Close).map(|g| g.gripping)
     }
 
-    fn open(&mut self, arm: Arm) -> Result<(), String> {
-        self.backend.actuate(arm, GripperCommand::Open).map(|_| ()).map_err(|e| e.to_string())
+    fn open(&mut self, arm: Arm) -> Result<(), BackendError> {
+        self.backend.actuate(arm, GripperCommand::Open).map(|_| ())
     }
 
-    fn advance(&mut self, model: &mut Model, dt: f64, motion: &Motion) -> Result<(), String> {
+    fn advance(&mut self, model: &mut Model, dt: f64, motion: &Motion) -> Result<(), BackendError> {
         if !self.running {
             if self.wait_for_command && !model.commanded {
                 node::step(model, dt, motion);
@@ -215,7 +218,7 @@ impl Body for SimBody {
         // Whole substeps, the arms moved over each one before the grippers are placed.
         while self.carry >= 0.5 * h {
             node::step(model, h, motion);
-            self.backend.step_at(&model.joints()).map_err(|e| e.to_string())?;
+            self.backend.step_at(&model.joints())?;
             self.carry -= h;
             self.physics_s += h;
         }
@@ -265,12 +268,12 @@ pub fn camera_info(camera: &Camera, frame_id: &str) -> CameraInfo {
 
 impl SimBaxterConfig {
     /// Checks the settings; the error names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), NodeError> {
         validate(self)
     }
 }
 
-fn validate(config: &SimBaxterConfig) -> Result<(), String> {
+fn validate(config: &SimBaxterConfig) -> Result<(), NodeError> {
     let checks = [
         ("rate", config.rate, 1.0, 1000.0),
         ("depth_rate", config.depth_rate, 0.0, 100.0),
@@ -281,11 +284,14 @@ fn validate(config: &SimBaxterConfig) -> Result<(), String> {
     ];
     for (field, v, lo, hi) in checks {
         if !(v.is_finite() && (lo..=hi).contains(&v)) {
-            return Err(format!("{field} = {v} must be between {lo} and {hi}"));
+            return Err(NodeError::Setting { field, message: format!("{field} = {v} must be between {lo} and {hi}") });
         }
     }
     if config.node_name.is_empty() || !config.node_name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
-        return Err(format!("node name {:?} must be letters, digits and `_`", config.node_name));
+        return Err(NodeError::Setting {
+            field: "node_name",
+            message: format!("node_name {:?} must be letters, digits and `_`", config.node_name),
+        });
     }
     Ok(())
 }
@@ -299,7 +305,7 @@ pub fn run(
     config: &SimBaxterConfig,
     switches: Receiver<Switch>,
     ready: impl FnOnce(),
-) -> Result<SimSummary, String> {
+) -> Result<SimSummary, NodeError> {
     validate(config)?;
     let SimStart { scene, backend, start, coverage_before, .. } = start;
     let workcell = backend.workcell().clone();
@@ -364,7 +370,7 @@ pub fn run(
     };
     let control = node::serve(&node_config, &motion, model, &mut body, switches, report, ready)?;
     let mut backend = body.backend;
-    backend.settle(config.end_settle).map_err(|e| format!("the garment could not settle: {e}"))?;
+    backend.settle(config.end_settle)?;
     let n = |i: usize| counts[i].load(Ordering::Relaxed);
     Ok(SimSummary {
         scene: scene.to_string(),
@@ -404,10 +410,15 @@ mod tests {
     #[test]
     fn bad_settings_are_named() {
         assert!(validate(&SimBaxterConfig::default()).is_ok());
-        let e = validate(&SimBaxterConfig { rate: 0.0, ..SimBaxterConfig::default() }).unwrap_err();
-        assert!(e.contains("rate"), "{e}");
-        let e = validate(&SimBaxterConfig { speed_ratio: f64::NAN, ..SimBaxterConfig::default() }).unwrap_err();
-        assert!(e.contains("speed_ratio"), "{e}");
-        assert!(validate(&SimBaxterConfig { node_name: "a b".into(), ..SimBaxterConfig::default() }).is_err());
+        let field = |c: SimBaxterConfig| match validate(&c) {
+            Err(NodeError::Setting { field, message }) => {
+                assert!(message.contains(field), "{message}");
+                field
+            }
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(field(SimBaxterConfig { rate: 0.0, ..SimBaxterConfig::default() }), "rate");
+        assert_eq!(field(SimBaxterConfig { speed_ratio: f64::NAN, ..SimBaxterConfig::default() }), "speed_ratio");
+        assert_eq!(field(SimBaxterConfig { node_name: "a b".into(), ..SimBaxterConfig::default() }), "node_name");
     }
 }
