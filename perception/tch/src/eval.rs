@@ -98,6 +98,14 @@ pub enum EvalError {
     /// GSM regions could not be fitted.
     #[error("fitting GSM regions: {0}")]
     Gsm(#[from] GsmError),
+    /// A model's card lacks what the evaluation needs.
+    #[error("{model}: {message}")]
+    Card {
+        /// The model folder.
+        model: PathBuf,
+        /// What is missing and what to do.
+        message: String,
+    },
     /// Pretrained weights could not be used.
     #[error("--pretrained: {0}")]
     Pretrained(String),
@@ -110,6 +118,19 @@ pub enum EvalError {
     /// The dataset's digest could not be computed.
     #[error(transparent)]
     Dataset(#[from] drape_perception::dataset::DatasetError),
+}
+
+impl EvalError {
+    /// The file or folder the error is about, where it names one.
+    pub fn path(&self) -> Option<&Path> {
+        match self {
+            EvalError::Data { dir, .. } => Some(dir),
+            EvalError::Card { model, .. } => Some(model),
+            EvalError::Model(e) => Some(e.path()),
+            EvalError::Preprocess(e) => e.path(),
+            _ => None,
+        }
+    }
 }
 
 fn data_err(dir: &Path, message: String) -> EvalError {
@@ -530,26 +551,28 @@ pub fn cross_validate_garnet(
     Ok(GarNetReport { target, folds: out })
 }
 
-/// A saved GarNet evaluated on the videos of `instances` (all when empty), with the model's own GSM
-/// regions: the report of one fold, held out from nothing (`drape perception eval --model`).
+/// The GarNet saved in `model_dir` evaluated on the videos of `instances` (all when empty), with the
+/// model's own GSM regions: the report of one fold, held out from nothing (`drape perception eval
+/// --model`).
 pub fn evaluate_saved_garnet(
-    model: &GarNetModel,
+    model_dir: &Path,
+    device: Device,
     dir: &Path,
     manifest: &Manifest,
     target: GarNetTarget,
     instances: &[u8],
     events: &mut dyn FnMut(Event),
 ) -> Result<GarNetReport, EvalError> {
-    let regions = model
-        .card()
-        .gsm
-        .clone()
-        .ok_or_else(|| data_err(dir, "the model card has no GSM regions; retrain the model".into()))?;
+    let model = GarNetModel::load(model_dir, device)?;
+    let regions = model.card().gsm.clone().ok_or_else(|| EvalError::Card {
+        model: model_dir.into(),
+        message: "the model card has no GSM regions; retrain the model".into(),
+    })?;
     let recs: Vec<_> = garnet_records(manifest, target)
         .into_iter()
         .filter(|r| instances.is_empty() || instances.contains(&manifest.records[r.0].instance))
         .collect();
-    let (test_points, videos) = evaluate_garnet(model, dir, manifest, &recs, events)?;
+    let (test_points, videos) = evaluate_garnet(&model, dir, manifest, &recs, events)?;
     Ok(GarNetReport {
         target,
         folds: vec![GarNetFold { held_out: None, regions, test_points, videos, epoch_losses: vec![] }],
@@ -677,10 +700,11 @@ pub fn evaluate_kcnet(
     Ok(out)
 }
 
-/// A saved KCNet evaluated on the images of `instances` (all when empty): the report of one fold,
-/// held out from nothing (`drape perception eval --model`).
+/// The KCNet saved in `model_dir` evaluated on the images of `instances` (all when empty): the report
+/// of one fold, held out from nothing (`drape perception eval --model`).
 pub fn evaluate_saved_kcnet(
-    model: &KcNetModel,
+    model_dir: &Path,
+    device: Device,
     dir: &Path,
     manifest: &Manifest,
     instances: &[u8],
@@ -690,7 +714,8 @@ pub fn evaluate_saved_kcnet(
         .into_iter()
         .filter(|r| instances.is_empty() || instances.contains(&manifest.records[r.0].instance))
         .collect();
-    Ok(KcNetReport { folds: vec![(None, evaluate_kcnet(model, dir, manifest, &recs, events)?)] })
+    let model = KcNetModel::load(model_dir, device)?;
+    Ok(KcNetReport { folds: vec![(None, evaluate_kcnet(&model, dir, manifest, &recs, events)?)] })
 }
 
 /// Leave-one-instance-out cross-validation of KCNet.

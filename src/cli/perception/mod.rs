@@ -62,6 +62,8 @@ impl Failure {
             Failure::Model(e) => Some(e.path()),
             Failure::Embeddings(e) => Some(e.path()),
             Failure::Preprocess(e) => e.path(),
+            #[cfg(feature = "torch")]
+            Failure::Eval(e) => e.path(),
             _ => None,
         }
     }

@@ -5,7 +5,6 @@ use drape_perception::card::GarNetTarget;
 use drape_perception::dataset::Manifest;
 use drape_perception::preprocess::Normalisation;
 use drape_perception_tch::eval::{self, Event, TrainOptions};
-use drape_perception_tch::model::{GarNetModel, KcNetModel};
 use drape_perception_tch::tch::Device;
 use drape_perception_tch::train::TrainConfig;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -197,8 +196,7 @@ pub fn eval(a: EvalArgs, format: Format) -> Result<Exit, Failure> {
             let report = match &a.model {
                 None => eval::cross_validate_garnet(&a.data, &manifest, t, &a.folds, &opts, &mut |e| bars.on(e))?,
                 Some(dir) => {
-                    let m = GarNetModel::load(dir, opts.device)?;
-                    eval::evaluate_saved_garnet(&m, &a.data, &manifest, t, &a.folds, &mut |e| bars.on(e))?
+                    eval::evaluate_saved_garnet(dir, opts.device, &a.data, &manifest, t, &a.folds, &mut |e| bars.on(e))?
                 }
             };
             let mut plots = Vec::new();
@@ -254,8 +252,7 @@ pub fn eval(a: EvalArgs, format: Format) -> Result<Exit, Failure> {
             let report = match &a.model {
                 None => eval::cross_validate_kcnet(&a.data, &manifest, &a.folds, &opts, &mut |e| bars.on(e))?,
                 Some(dir) => {
-                    let m = KcNetModel::load(dir, opts.device)?;
-                    eval::evaluate_saved_kcnet(&m, &a.data, &manifest, &a.folds, &mut |e| bars.on(e))?
+                    eval::evaluate_saved_kcnet(dir, opts.device, &a.data, &manifest, &a.folds, &mut |e| bars.on(e))?
                 }
             };
             let s = report.summary();
