@@ -79,7 +79,7 @@ fn rule_phrase(rule: Rule) -> Option<&'static str> {
         R::const_expr => "a value such as `8 cm`, `(0, 0, 1 cm)`, `-x` or `pointing down`",
         R::tune_body => "a tune name or `search RADIUS`",
         R::search => "`search RADIUS`",
-        R::pick => "`pick lowest`, `pick extreme DIRECTION` or `pick nearest`",
+        R::pick => "`pick lowest`, `pick corner`, `pick learned_corner`, `pick extreme DIRECTION` or `pick nearest`",
         R::feature_name => "a feature (`nearest`, `lowest`, `extreme`)",
         R::max_clause => "`max LENGTH`",
         R::offset => "`offset VECTOR`",

@@ -584,7 +584,7 @@ const CLAUSES: &[&str] = &[
     "table",
     "home",
 ];
-const FEATURES: &[&str] = &["nearest", "lowest", "corner", "extreme"];
+const FEATURES: &[&str] = &["nearest", "lowest", "corner", "learned_corner", "extreme"];
 const TABLE_POINTS: &[&str] = &["center", "near_edge", "far_edge", "left_edge", "right_edge"];
 
 fn item(label: &str, kind: CompletionItemKind, detail: &str) -> CompletionItem {

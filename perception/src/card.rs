@@ -346,29 +346,32 @@ impl ModelCard {
     /// Checks that `DIR/<weights file>` has the size and SHA-256 the card records; returns its
     /// path and bytes.
     pub fn check_weights(&self, dir: &Path) -> Result<(PathBuf, Vec<u8>), ModelError> {
-        let path = dir.join(&self.weights.file);
+        self.weights.check(dir)
+    }
+}
+
+impl WeightsFile {
+    /// Checks that `DIR/<file>` has the recorded size and SHA-256; returns its path and bytes.
+    pub fn check(&self, dir: &Path) -> Result<(PathBuf, Vec<u8>), ModelError> {
+        let path = dir.join(&self.file);
         let bytes = std::fs::read(&path).map_err(|source| ModelError::Io { path: path.clone(), source })?;
-        if bytes.len() as u64 != self.weights.bytes {
+        if bytes.len() as u64 != self.bytes {
             return Err(ModelError::Weights {
                 message: format!(
                     "{} bytes, but the card says {}: the file is {}; copy the model folder again",
                     bytes.len(),
-                    self.weights.bytes,
-                    if (bytes.len() as u64) < self.weights.bytes {
-                        "truncated"
-                    } else {
-                        "not the one the card describes"
-                    }
+                    self.bytes,
+                    if (bytes.len() as u64) < self.bytes { "truncated" } else { "not the one the card describes" }
                 ),
                 path,
             });
         }
         let digest = drape_core::sha256_hex(&bytes);
-        if digest != self.weights.sha256 {
+        if digest != self.sha256 {
             return Err(ModelError::Weights {
                 message: format!(
                     "SHA-256 {digest} differs from the card's {}: the weights and card.ron come from different models",
-                    self.weights.sha256
+                    self.sha256
                 ),
                 path,
             });

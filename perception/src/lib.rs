@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 pub mod card;
+pub mod corner;
 pub mod dataset;
 pub mod embeddings;
 pub mod gsm;

@@ -100,6 +100,18 @@ impl Weights {
         Ok(Weights { tensors })
     }
 
+    /// The parameters as safetensors bytes (`F32`), as tch writes them.
+    pub fn to_safetensors(&self) -> Vec<u8> {
+        let bytes: Vec<(&String, Vec<u8>)> =
+            self.tensors.iter().map(|(n, p)| (n, p.data.iter().flat_map(|v| v.to_le_bytes()).collect())).collect();
+        let views = bytes.iter().zip(self.tensors.values()).map(|((n, b), p)| {
+            let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, p.shape.clone(), b)
+                .expect("a shape and its values agree (checked on insert)");
+            (n.as_str(), view)
+        });
+        safetensors::tensor::serialize(views, None).expect("F32 tensors serialise")
+    }
+
     /// Adds or replaces a parameter.
     pub fn insert(&mut self, name: impl Into<String>, shape: Vec<usize>, data: Vec<f32>) {
         self.tensors.insert(name.into(), Param { shape, data });
@@ -148,7 +160,7 @@ fn f16_to_f32(h: u16) -> f32 {
 }
 
 /// Builds the ONNX graph of a network from its card's architecture and its weights.
-struct GraphBuilder<'w> {
+pub(crate) struct GraphBuilder<'w> {
     weights: &'w Weights,
     nodes: Vec<pb::NodeProto>,
     initializers: Vec<pb::TensorProto>,
@@ -157,7 +169,7 @@ struct GraphBuilder<'w> {
     next: usize,
 }
 
-fn attr_ints(name: &str, v: &[i64]) -> pb::AttributeProto {
+pub(crate) fn attr_ints(name: &str, v: &[i64]) -> pb::AttributeProto {
     pb::AttributeProto {
         name: name.into(),
         r#type: pb::attribute_proto::AttributeType::Ints as i32,
@@ -166,7 +178,7 @@ fn attr_ints(name: &str, v: &[i64]) -> pb::AttributeProto {
     }
 }
 
-fn attr_int(name: &str, v: i64) -> pb::AttributeProto {
+pub(crate) fn attr_int(name: &str, v: i64) -> pb::AttributeProto {
     pb::AttributeProto {
         name: name.into(),
         r#type: pb::attribute_proto::AttributeType::Int as i32,
@@ -175,7 +187,7 @@ fn attr_int(name: &str, v: i64) -> pb::AttributeProto {
     }
 }
 
-fn value_info(name: &str, dims: &[i64]) -> pb::ValueInfoProto {
+pub(crate) fn value_info(name: &str, dims: &[i64]) -> pb::ValueInfoProto {
     use pb::tensor_shape_proto::{Dimension, dimension::Value};
     pb::ValueInfoProto {
         name: name.into(),
@@ -196,7 +208,7 @@ fn value_info(name: &str, dims: &[i64]) -> pb::ValueInfoProto {
 }
 
 impl<'w> GraphBuilder<'w> {
-    fn new(weights: &'w Weights) -> GraphBuilder<'w> {
+    pub(crate) fn new(weights: &'w Weights) -> GraphBuilder<'w> {
         GraphBuilder { weights, nodes: Vec::new(), initializers: Vec::new(), used: Vec::new(), next: 0 }
     }
 
@@ -217,7 +229,7 @@ impl<'w> GraphBuilder<'w> {
         self.weights.get(name, shape)
     }
 
-    fn node(&mut self, op: &str, inputs: &[&str], attributes: Vec<pb::AttributeProto>) -> String {
+    pub(crate) fn node(&mut self, op: &str, inputs: &[&str], attributes: Vec<pb::AttributeProto>) -> String {
         let out = format!("{}_{}", op.to_lowercase(), self.next);
         self.next += 1;
         self.nodes.push(pb::NodeProto {
@@ -242,6 +254,21 @@ impl<'w> GraphBuilder<'w> {
         stride: i64,
         padding: i64,
     ) -> Result<String, String> {
+        self.conv_bn_dilated(x, conv, bn, (cin, cout, k), stride, padding, 1)
+    }
+
+    /// [`GraphBuilder::conv_bn`] with a dilated kernel.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn conv_bn_dilated(
+        &mut self,
+        x: &str,
+        conv: &str,
+        bn: &str,
+        (cin, cout, k): (usize, usize, usize),
+        stride: i64,
+        padding: i64,
+        dilation: i64,
+    ) -> Result<String, String> {
         let w = self.param(&format!("{conv}.weight"), &[cout, cin, k, k])?;
         let gamma = self.param(&format!("{bn}.weight"), &[cout])?;
         let beta = self.param(&format!("{bn}.bias"), &[cout])?;
@@ -263,7 +290,7 @@ impl<'w> GraphBuilder<'w> {
                 attr_ints("kernel_shape", &[k, k]),
                 attr_ints("strides", &[stride, stride]),
                 attr_ints("pads", &[padding, padding, padding, padding]),
-                attr_ints("dilations", &[1, 1]),
+                attr_ints("dilations", &[dilation, dilation]),
                 attr_int("group", 1),
             ],
         ))
@@ -307,6 +334,21 @@ impl<'w> GraphBuilder<'w> {
         Ok(self.node("Flatten", &[&y], vec![attr_int("axis", 1)]))
     }
 
+    /// A `k x k` convolution with a bias, stride 1, no padding.
+    pub(crate) fn conv_biased(
+        &mut self,
+        x: &str,
+        name: &str,
+        (cin, cout, k): (usize, usize, usize),
+    ) -> Result<String, String> {
+        let w = self.param(&format!("{name}.weight"), &[cout, cin, k, k])?.data.clone();
+        let b = self.param(&format!("{name}.bias"), &[cout])?.data.clone();
+        let wn = self.constant(&format!("{name}.weight"), &[cout, cin, k, k], w);
+        let bn = self.constant(&format!("{name}.bias"), &[cout], b);
+        let k = k as i64;
+        Ok(self.node("Conv", &[x, &wn, &bn], vec![attr_ints("kernel_shape", &[k, k]), attr_int("group", 1)]))
+    }
+
     /// PyTorch's `Linear(cin, cout)` (`weight` is `[cout, cin]`).
     fn linear(&mut self, x: &str, name: &str, cin: usize, cout: usize) -> Result<String, String> {
         let w = self.param(&format!("{name}.weight"), &[cout, cin])?.data.clone();
@@ -323,7 +365,7 @@ impl<'w> GraphBuilder<'w> {
         Ok(self.node("PRelu", &[x, &an], vec![]))
     }
 
-    fn finish(
+    pub(crate) fn finish(
         self,
         inputs: Vec<pb::ValueInfoProto>,
         output: (&str, &[i64]),
@@ -424,7 +466,7 @@ pub fn export(dir: &Path, out: &Path) -> Result<u64, ModelError> {
 }
 
 /// An optimised tract plan for one ONNX model.
-struct Runner {
+pub(crate) struct Runner {
     plan: Arc<TypedRunnableModel>,
     input_size: usize,
 }
@@ -436,7 +478,7 @@ impl std::fmt::Debug for Runner {
 }
 
 impl Runner {
-    fn new(proto: &pb::ModelProto, input_size: u32, path: &Path) -> Result<Runner, ModelError> {
+    pub(crate) fn new(proto: &pb::ModelProto, input_size: u32, path: &Path) -> Result<Runner, ModelError> {
         let err = |e: tract_onnx::prelude::TractError| ModelError::Weights {
             path: path.into(),
             message: format!("the inference engine cannot run the network: {e:#}"),
@@ -455,7 +497,7 @@ impl Runner {
         Ok(t.into_tvalue())
     }
 
-    fn run(&self, inputs: tract_onnx::prelude::TVec<TValue>) -> Result<Vec<f32>, InferError> {
+    pub(crate) fn run(&self, inputs: tract_onnx::prelude::TVec<TValue>) -> Result<Vec<f32>, InferError> {
         let out = self.plan.run(inputs).map_err(|e| InferError::Engine(format!("{e:#}")))?;
         let view = out[0].to_plain_array_view::<f32>().map_err(|e| InferError::Engine(e.to_string()))?;
         Ok(view.iter().copied().collect())

@@ -13,6 +13,7 @@
 //! which is the current position, is replaced by the shifted joints), as the compiler verified
 //! (the motion from each shifted final waypoint to the next trajectory's second waypoint).
 
+use drape_perception::corner::OnnxCornerNet;
 use drape_robot::Joints;
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -184,6 +185,8 @@ pub struct Executor<'a> {
     last_time: f64,
     /// Where measured fine-tunes' clouds go ([`Executor::with_clouds`]).
     clouds: Option<PathBuf>,
+    /// What `learned_corner` slots pick with ([`Executor::with_corner_net`]).
+    corner_net: Option<&'a OnnxCornerNet>,
 }
 
 impl<'a> Executor<'a> {
@@ -217,6 +220,7 @@ impl<'a> Executor<'a> {
             first_time: None,
             last_time: 0.0,
             clouds: None,
+            corner_net: None,
         }
     }
 
@@ -224,6 +228,13 @@ impl<'a> Executor<'a> {
     /// position into `dir` as `step-NNN.json` ([`finetune::FineTuneCloud`]).
     pub fn with_clouds(mut self, dir: PathBuf) -> Executor<'a> {
         self.clouds = Some(dir);
+        self
+    }
+
+    /// The corner network the plan's `learned_corner` slots pick with (a run without one stops at
+    /// such a slot, before the grasp).
+    pub fn with_corner_net(mut self, net: Option<&'a OnnxCornerNet>) -> Executor<'a> {
+        self.corner_net = net;
         self
     }
 
@@ -579,8 +590,18 @@ impl<'a> Executor<'a> {
                     (a, c, None)
                 } else {
                     let holder = self.plan_holds_other(step, slot.arm).then(|| at(other));
-                    let (p, c) = finetune::pick(slot, &garment, cloud.len(), holder).map_err(fail)?;
-                    let other_corner = finetune::other_corner(slot, &garment, holder, p);
+                    let (p, c, other_corner) = if slot.feature == drape_compiler::plan::Feature::LearnedCorner {
+                        let net = self.corner_net.ok_or_else(|| {
+                            Stop::Fail(format!(
+                                "step {step}: fine-tune slot {slot_id} picks `learned_corner`, but the run has no corner network (`models/corner`, or `--models DIR` with DIR/corner); nothing moved"
+                            ))
+                        })?;
+                        let l = finetune::pick_learned(slot, &garment, cloud.len(), net).map_err(fail)?;
+                        (l.picked, l.correction, l.other)
+                    } else {
+                        let (p, c) = finetune::pick(slot, &garment, cloud.len(), holder).map_err(fail)?;
+                        (p, c, finetune::other_corner(slot, &garment, holder, p))
+                    };
                     if let Some(dir) = &self.clouds {
                         let record = finetune::FineTuneCloud {
                             step,

@@ -11,9 +11,11 @@
 
 use drape_compiler::plan::{CORNER_BAND, CORNER_RISE_PENALTY, Envelope, Feature, FineTuneSlot};
 use drape_core::Arm;
+use drape_perception::corner::{CornerImage, OnnxCornerNet};
 use drape_robot::nalgebra::Point3;
 use drape_robot::{Camera, PlacedRobot};
 use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
 
 use crate::backend::{CameraFrame, GarmentTruth};
 
@@ -130,6 +132,16 @@ pub enum FineTuneError {
         correction: [f64; 3],
         /// The envelope.
         envelope: Envelope,
+    },
+    /// The corner network failed on the slot's image.
+    #[error("fine-tune slot {slot}: the corner network ({}) failed: {message}", model.display())]
+    Network {
+        /// The slot.
+        slot: usize,
+        /// The network's model folder.
+        model: PathBuf,
+        /// Why.
+        message: String,
     },
     /// The plan's verified samples do not match its tagged trajectories (a plan bug).
     #[error("fine-tune slot {slot}: {message}; recompile the plan")]
@@ -286,6 +298,13 @@ pub fn pick(
     cloud_points: usize,
     holder: Option<[f64; 3]>,
 ) -> Result<([f64; 3], [f64; 3]), FineTuneError> {
+    if slot.feature == Feature::LearnedCorner {
+        return Err(FineTuneError::Network {
+            slot: slot.id,
+            model: PathBuf::new(),
+            message: "a learned corner is picked by the corner network (`pick_learned`), not by a rule".into(),
+        });
+    }
     let candidates: Vec<&[f64; 3]> = garment.iter().filter(|p| in_search(slot, p)).collect();
     let corner = CornerBand::of(garment, &candidates, holder);
     let score = |p: &[f64; 3]| -> f64 {
@@ -296,6 +315,7 @@ pub fn pick(
             // Not a point feature (see `span_correction`): the designed point stands.
             Feature::Span { .. } => -dist(p, &slot.designed),
             Feature::Corner => corner.score(p),
+            Feature::LearnedCorner => f64::MIN,
         }
     };
     let picked = candidates.iter().max_by(|a, b| score(a).total_cmp(&score(b))).copied().copied().ok_or(
@@ -314,6 +334,57 @@ pub fn pick(
         return Err(FineTuneError::OutsideEnvelope { slot: slot.id, correction, envelope: slot.envelope });
     }
     Ok((picked, correction))
+}
+
+/// A [`Feature::LearnedCorner`] slot's pick: of the garment points in the search region, the one
+/// whose pixel `net` scores highest, plus the slot's offset as a correction; and, for when that
+/// one cannot be grasped, the best-scored point on the other side of the garment's lowest point
+/// (horizontally): hanging from a corner, the two corners next to the held one lie on either side
+/// of it.
+pub fn pick_learned(
+    slot: &FineTuneSlot,
+    garment: &[[f64; 3]],
+    cloud_points: usize,
+    net: &OnnxCornerNet,
+) -> Result<LearnedPick, FineTuneError> {
+    let image = CornerImage::new(garment, slot.designed, slot.search.half_extents());
+    let scores = net.scores(&image).map_err(|e| FineTuneError::Network {
+        slot: slot.id,
+        model: net.dir().to_path_buf(),
+        message: e.to_string(),
+    })?;
+    let correction = |p: [f64; 3]| -> [f64; 3] { std::array::from_fn(|i| p[i] + slot.offset[i] - slot.designed[i]) };
+    let picked = image.best(&scores, |p| in_search(slot, p)).ok_or(FineTuneError::NoGarment {
+        slot: slot.id,
+        arm: slot.arm,
+        designed: slot.designed,
+        region: slot.search,
+        cloud: cloud_points,
+        garment: garment.len(),
+        nearest: garment.iter().map(|p| dist(p, &slot.designed)).min_by(f64::total_cmp),
+    })?;
+    let other = garment.iter().min_by(|a, b| a[2].total_cmp(&b[2])).and_then(|l| {
+        let away = [picked[0] - l[0], picked[1] - l[1]];
+        image
+            .best(&scores, |p| in_search(slot, p) && (p[0] - l[0]) * away[0] + (p[1] - l[1]) * away[1] < 0.0)
+            .map(|p| (p, correction(p)))
+    });
+    let c = correction(picked);
+    if !c.iter().all(|v| v.is_finite()) {
+        return Err(FineTuneError::OutsideEnvelope { slot: slot.id, correction: c, envelope: slot.envelope });
+    }
+    Ok(LearnedPick { picked, correction: c, other: other.filter(|(_, c)| c.iter().all(|v| v.is_finite())) })
+}
+
+/// What [`pick_learned`] took.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LearnedPick {
+    /// The garment point.
+    pub picked: [f64; 3],
+    /// Its correction (with the slot's offset).
+    pub correction: [f64; 3],
+    /// The best point on the other side of the lowest point, and its correction.
+    pub other: Option<([f64; 3], [f64; 3])>,
 }
 
 /// Where [`Feature::Corner`] measures from: the garment's lowest point, and the height band above it

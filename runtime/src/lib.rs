@@ -3,6 +3,7 @@
 
 pub mod backend;
 pub mod binding;
+pub mod corner_picks;
 pub mod csv;
 pub mod executor;
 pub mod finetune;

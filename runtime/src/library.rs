@@ -9,10 +9,12 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
-use drape_compiler::plan::{PLAN_EXTENSION, Plan};
+use drape_compiler::plan::{Feature, PLAN_EXTENSION, Plan};
 use drape_compiler::{BackendOptions, Target, VerifiedPlan};
 use drape_core::StrategyId;
+use drape_perception::corner::OnnxCornerNet;
 use serde::{Deserialize, Serialize};
 
 /// File-name suffix `drape compile` gives a plan it could not replace because its strategy no
@@ -97,6 +99,8 @@ pub struct Library {
     plans: BTreeMap<StrategyId, VerifiedPlan>,
     refused: BTreeMap<StrategyId, String>,
     fingerprint: Option<Fingerprint>,
+    /// The corner network the plans' `learned_corner` slots pick with ([`Library::with_corner_net`]).
+    corner_net: Option<Arc<OnnxCornerNet>>,
 }
 
 /// `towel/3` from `towel-3.plan.ron` (or `towel-3.plan.ron.stale`).
@@ -121,8 +125,7 @@ impl Library {
         target: &Target,
         opts: &BackendOptions,
     ) -> (Library, LoadReport) {
-        let mut lib =
-            Library { plans: BTreeMap::new(), refused: BTreeMap::new(), fingerprint: Some(Fingerprint::of(target)) };
+        let mut lib = Library { fingerprint: Some(Fingerprint::of(target)), ..Library::default() };
         let mut report = LoadReport::default();
         for (path, plan) in plans {
             let id = plan.header.strategy;
@@ -258,6 +261,26 @@ impl Library {
     /// The verified plan for `id`.
     pub fn get(&self, id: StrategyId) -> Option<&VerifiedPlan> {
         self.plans.get(&id)
+    }
+
+    /// The plans whose fine-tunes pick `learned_corner`: they run only with a corner network.
+    pub fn needs_corner_net(&self) -> Vec<StrategyId> {
+        self.plans
+            .iter()
+            .filter(|(_, p)| p.plan().fine_tune_slots.iter().any(|s| s.feature == Feature::LearnedCorner))
+            .map(|(id, _)| *id)
+            .collect()
+    }
+
+    /// The library with the corner network its `learned_corner` slots pick with.
+    pub fn with_corner_net(mut self, net: Arc<OnnxCornerNet>) -> Library {
+        self.corner_net = Some(net);
+        self
+    }
+
+    /// The corner network, if the library has one.
+    pub fn corner_net(&self) -> Option<&OnnxCornerNet> {
+        self.corner_net.as_deref()
     }
 
     /// Why the library refused a plan for `id`, if it had one and refused it.

@@ -333,7 +333,7 @@ pub fn run_sim(
     if opts.frames {
         backend.record_frames();
     }
-    let mut executor = Executor::new(plan, robot, workcell, opts.executor);
+    let mut executor = Executor::new(plan, robot, workcell, opts.executor).with_corner_net(library.corner_net());
     if opts.clouds {
         executor = executor.with_clouds(trace.path().with_extension("clouds"));
     }
@@ -522,7 +522,9 @@ pub fn run_live(
         result.wall_s = started.elapsed().as_secs_f64();
         return Ok(result);
     }
-    let execution = Executor::new(plan, robot, workcell, opts.executor).run(backend, &mut trace);
+    let execution = Executor::new(plan, robot, workcell, opts.executor)
+        .with_corner_net(library.corner_net())
+        .run(backend, &mut trace);
     let (name, reason, step) = match &execution.outcome {
         Outcome::Completed => ("completed", None, None),
         Outcome::Aborted { step, reason } => ("aborted", Some(reason.clone()), *step),

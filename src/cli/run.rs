@@ -235,7 +235,32 @@ pub(super) fn default_strategies() -> Option<PathBuf> {
 }
 
 fn library(args: &RunArgs, target: &Target, format: Format) -> Result<(Library, LoadReport, String), Exit> {
-    load_library(args.plans.as_deref(), args.strategies.as_deref(), target, format)
+    let (lib, report, origin) = load_library(args.plans.as_deref(), args.strategies.as_deref(), target, format)?;
+    let models = args.models.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_MODELS));
+    Ok((with_corner_net(lib, &models, format)?, report, origin))
+}
+
+/// The library with the corner network (`MODELS/corner`) when one of its plans picks
+/// `learned_corner`: a usage error naming them when the network is missing or refused.
+pub(super) fn with_corner_net(lib: Library, models: &Path, format: Format) -> Result<Library, Exit> {
+    let needs = lib.needs_corner_net();
+    let Some(first) = needs.first() else { return Ok(lib) };
+    let dir = models.join("corner");
+    match drape_perception::corner::OnnxCornerNet::load(&dir) {
+        Ok(net) => Ok(lib.with_corner_net(std::sync::Arc::new(net))),
+        Err(e) => Err(super::fail(
+            format,
+            Exit::Usage,
+            None,
+            Some(e.path()),
+            format!(
+                "{} plan(s) pick `learned_corner` ({first}{}), which needs the corner network {}: {e} (the repository ships `{DEFAULT_MODELS}/corner`; `drape perception train-corner --out` writes one)",
+                needs.len(),
+                if needs.len() > 1 { ", ..." } else { "" },
+                dir.display()
+            ),
+        )),
+    }
 }
 
 /// The plans to run: `plans` (one `*.plan.ron` file or a folder of them), else the strategy library

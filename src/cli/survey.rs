@@ -122,6 +122,11 @@ pub fn survey(args: SurveyArgs, format: Format) -> Exit {
         Err(e) => return usage(format, e),
     };
     let (library, load) = Library::compile(std::slice::from_ref(&dir), &target);
+    let models_dir = args.models.clone().unwrap_or_else(|| PathBuf::from("models"));
+    let library = match super::run::with_corner_net(library, &models_dir, format) {
+        Ok(l) => l,
+        Err(exit) => return exit,
+    };
     let ids: Vec<StrategyId> = library
         .ids()
         .filter(|id| args.shape.is_empty() || args.shape.contains(&id.shape))

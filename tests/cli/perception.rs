@@ -389,3 +389,97 @@ fn train_info_and_eval_tiny_networks() {
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).1.contains("multiple of 32"), "{}", text(&o).1);
 }
+
+/// Fine-tune cloud records of sheets hanging from their top-left corner in front of the camera,
+/// as `drape sim run --clouds` writes them: `garments` sheets of distinct sizes, one pick each.
+#[cfg(feature = "torch")]
+fn corner_clouds(dir: &Path, garments: usize) {
+    use drape_core::Arm;
+    use drape_runtime::backend::GarmentTruth;
+    use drape_runtime::finetune::FineTuneCloud;
+    for g in 0..garments {
+        let (w, h) = (0.30 + 0.01 * g as f64, 0.40 + 0.005 * g as f64);
+        let (mut vertices, mut flat) = (Vec::new(), Vec::new());
+        for i in 0..=30 {
+            for j in 0..=30 {
+                let (u, v) = (w * i as f64 / 30.0, h * j as f64 / 30.0);
+                flat.push([u, v]);
+                vertices.push([0.6 + 0.01 * (v * 9.0).sin(), u - w / 2.0, 1.0 - v]);
+            }
+        }
+        let record = FineTuneCloud {
+            step: 7,
+            slot: 1,
+            arm: Arm::Right,
+            feature: "corner".into(),
+            designed: [0.6, 0.0, 1.0 - h / 2.0],
+            search: [0.3, 0.3, 0.3],
+            holder: Some([0.6, -w / 2.0, 1.0]),
+            // The rule's pick: the middle of the bottom edge, no corner.
+            picked: [0.6, 0.0, 1.0 - h],
+            other_corner: None,
+            garment: vertices.clone(),
+            truth: Some(GarmentTruth { vertices, flat, flat_size: [w, h] }),
+        };
+        record.write_into(&dir.join(format!("towel-1-random{g}-s1.clouds"))).unwrap();
+    }
+}
+
+#[cfg(feature = "torch")]
+#[test]
+fn train_corner_trains_tests_on_unseen_garments_and_refuses_bad_records() {
+    let clouds = tempfile::tempdir().unwrap();
+    corner_clouds(clouds.path(), 10);
+    let out = tempfile::tempdir().unwrap();
+    let model = out.path().join("corner");
+    let c = clouds.path().to_str().unwrap();
+    let o = drape(&[
+        "perception",
+        "train-corner",
+        c,
+        "--out",
+        model.to_str().unwrap(),
+        "--epochs",
+        "3",
+        "--format",
+        "json",
+    ]);
+    let (stdout, stderr) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    // Ten garments, every fifth held out: two test picks, eight to train on.
+    assert_eq!((v["records"].as_u64(), v["holder_off_corner"].as_u64()), (Some(10), Some(0)));
+    let t = &v["training"];
+    assert_eq!((t["train_samples"].as_u64(), t["test_samples"].as_u64()), (Some(8), Some(2)));
+    assert_eq!((t["rule_test_hits"].as_u64(), t["test_ceiling"].as_u64()), (Some(0), Some(2)));
+    // Three epochs for each of the ensemble's members.
+    let members = drape_perception::corner::MEMBERS;
+    assert_eq!(t["epoch_losses"].as_array().unwrap().len(), 3 * members);
+    // The folder loads on tract, as a run would load it.
+    drape_perception::corner::OnnxCornerNet::load(&model).unwrap();
+    // Human output says what it measured.
+    let o = drape(&["perception", "train-corner", c, "--out", model.to_str().unwrap(), "--epochs", "1"]);
+    let (stdout, stderr) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{stderr}");
+    assert!(stdout.contains("tested on the 2 picks of garments it never saw"), "{stdout}");
+    // A record that is not one: exit 2, the file named.
+    let bad = clouds.path().join("towel-1-random0-s1.clouds").join("step-009.json");
+    std::fs::write(&bad, "{\"step\": 9").unwrap();
+    let o = drape(&["perception", "train-corner", c, "--out", model.to_str().unwrap(), "--format", "json"]);
+    let (stdout, _) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{stdout}");
+    assert!(stdout.contains("step-009.json") && stdout.contains("not a fine-tune cloud record"), "{stdout}");
+    // A folder with no corner pick: exit 2, saying what it found.
+    let empty = tempfile::tempdir().unwrap();
+    let o = drape(&["perception", "train-corner", empty.path().to_str().unwrap(), "--out", "x"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("no corner pick"), "{}", text(&o).1);
+}
+
+#[cfg(not(feature = "torch"))]
+#[test]
+fn corner_training_needs_the_torch_feature() {
+    let o = drape(&["perception", "train-corner", ".", "--out", "x"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("--features torch"), "{}", text(&o).1);
+}

@@ -462,3 +462,68 @@ fn serve_needs_the_ros_build() {
     assert_eq!(code, 2);
     assert!(err.contains("--features ros"), "{err}");
 }
+
+/// The library with its corner grasp picking `learned_corner`, in a temporary folder beside a
+/// link to the robot description (the workcell names it relative to the library).
+fn learned_library(dir: &std::path::Path) -> std::path::PathBuf {
+    let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let lib = dir.join("strategies");
+    let (code, _, stderr) = {
+        let out = Command::new("cp").arg("-r").arg(repo.join("strategies")).arg(&lib).output().unwrap();
+        (out.status.code().unwrap_or(-1), (), String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+    assert_eq!(code, 0, "{stderr}");
+    std::os::unix::fs::symlink(repo.join("robot"), dir.join("robot")).unwrap();
+    let common = lib.join("common.drape");
+    let text = std::fs::read_to_string(&common).unwrap();
+    let line = text.lines().find(|l| l.starts_with("tune edge_end = pick ")).expect("the library's corner tune");
+    let learned = line.replacen("pick corner", "pick learned_corner", 1);
+    std::fs::write(&common, text.replace(line, &learned)).unwrap();
+    lib
+}
+
+#[test]
+fn a_learned_corner_grasp_runs_with_the_shipped_network_and_refuses_to_start_without_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = learned_library(dir.path());
+    let plans = dir.path().join("plans");
+    let (code, _, stderr) = drape(&["compile", lib.to_str().unwrap(), "-o", plans.to_str().unwrap()]);
+    assert_eq!(code, 0, "{stderr}");
+    let plan = plans.join("towel-3.plan.ron");
+    let trace = dir.path().join("run.jsonl");
+    let (code, stdout, stderr) = drape(&[
+        "sim",
+        "run",
+        plan.to_str().unwrap(),
+        "--garment",
+        "random:1000",
+        "--trace",
+        trace.to_str().unwrap(),
+        "--clouds",
+        "--format",
+        "json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("{e}: {stdout}\n{stderr}"));
+    let outcome = v["outcome"].as_str().unwrap();
+    assert_eq!(code, if outcome == "completed" { 0 } else { 3 }, "{stdout}\n{stderr}");
+    // The corner grasp was measured with the network: its correction is traced as `learned_corner`
+    // and verified like every other.
+    let text = std::fs::read_to_string(&trace).unwrap();
+    let learned: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|r| r["feature"] == "learned_corner")
+        .collect();
+    assert_eq!(learned.len(), 1, "{text}");
+    assert!(learned[0]["collision_checks"].as_u64().unwrap() > 0, "{}", learned[0]);
+    // Without the network (a working directory with no models/), nothing runs.
+    let elsewhere = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_drape"))
+        .current_dir(elsewhere.path())
+        .args(["sim", "run", plan.to_str().unwrap(), "--garment", "random:1000", "--format", "json"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(2), "{stdout}");
+    assert!(stdout.contains("pick `learned_corner`") && stdout.contains("corner network"), "{stdout}");
+}

@@ -34,7 +34,7 @@ impl<'a> Verifier<'a> {
             self,
         );
         let feature_ok = match slot.feature {
-            Feature::Nearest | Feature::Lowest | Feature::Corner => !slot.ramp,
+            Feature::Nearest | Feature::Lowest | Feature::Corner | Feature::LearnedCorner => !slot.ramp,
             Feature::Extreme { direction } => !slot.ramp && unit(&direction),
             Feature::Span { fraction, axis, designed_separation } => {
                 slot.ramp

@@ -2,6 +2,8 @@
 #![warn(missing_docs)]
 
 #[cfg(feature = "torch")]
+pub mod corner;
+#[cfg(feature = "torch")]
 pub mod eval;
 #[cfg(feature = "torch")]
 pub mod model;

@@ -46,6 +46,12 @@ enum Failure {
     #[cfg(feature = "torch")]
     #[error(transparent)]
     Train(#[from] drape_perception_tch::train::TrainError),
+    #[cfg(feature = "torch")]
+    #[error(transparent)]
+    CornerPicks(#[from] drape_runtime::corner_picks::CornerPicksError),
+    #[cfg(feature = "torch")]
+    #[error(transparent)]
+    CornerTrain(#[from] drape_perception_tch::corner::CornerTrainError),
     #[error("cannot encode the result as JSON: {0}")]
     Json(#[from] serde_json::Error),
 }
@@ -91,6 +97,9 @@ enum PerceptionCommand {
     Train(TrainArgs),
     /// Cross-validate leaving one garment instance out, or evaluate a trained model (needs `torch`).
     Eval(EvalArgs),
+    /// Train the corner network (`pick learned_corner`) on the corner picks of `drape sim survey
+    /// --clouds` folders, and test it on garments it never saw (needs `torch`).
+    TrainCorner(TrainCornerArgs),
     /// Check a model folder (card, weights size and hash) and print its card.
     Info {
         /// The model folder.
@@ -353,6 +362,28 @@ struct EvalArgs {
     opts: TrainOpts,
 }
 
+#[derive(Debug, Args)]
+struct TrainCornerArgs {
+    /// Folders of fine-tune cloud records (`step-NNN.json`, searched recursively).
+    #[arg(required = true)]
+    clouds: Vec<PathBuf>,
+    /// Model folder to write (card.ron and model.safetensors).
+    #[arg(long)]
+    out: PathBuf,
+    /// Passes over the training picks.
+    #[arg(long, default_value_t = 30)]
+    epochs: usize,
+    /// Seed of the initialisation, order and mirroring.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Do not mirror training images left-right.
+    #[arg(long)]
+    no_mirror: bool,
+    /// CPU threads for libtorch.
+    #[arg(long, default_value_t = 1)]
+    threads: i32,
+}
+
 /// Runs `drape perception ...`.
 pub fn run(args: PerceptionArgs, format: Format) -> Exit {
     let result = match args.command {
@@ -362,6 +393,7 @@ pub fn run(args: PerceptionArgs, format: Format) -> Exit {
         PerceptionCommand::Export { model, out } => export(&model, &out, format),
         PerceptionCommand::Train(a) => torch::train(a, format),
         PerceptionCommand::Eval(a) => torch::eval(a, format),
+        PerceptionCommand::TrainCorner(a) => torch::train_corner(a, format),
     };
     match result {
         Ok(exit) => exit,
@@ -574,6 +606,10 @@ mod torch {
     }
 
     pub fn eval(_: EvalArgs, _: Format) -> Result<Exit, Failure> {
+        Err(Failure::usage(NO_TORCH))
+    }
+
+    pub fn train_corner(_: TrainCornerArgs, _: Format) -> Result<Exit, Failure> {
         Err(Failure::usage(NO_TORCH))
     }
 }

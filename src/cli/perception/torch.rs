@@ -294,3 +294,59 @@ pub fn eval(a: EvalArgs, format: Format) -> Result<Exit, Failure> {
     }
     Ok(Exit::Ok)
 }
+
+/// `drape perception train-corner`: the picks, training with a progress bar, the held-out test.
+pub fn train_corner(a: TrainCornerArgs, format: Format) -> Result<Exit, Failure> {
+    use drape_perception_tch::corner::{CornerTrainConfig, train_and_test};
+    if a.threads < 1 {
+        return Err(Failure::usage("--threads must be at least 1"));
+    }
+    drape_perception_tch::tch::set_num_threads(a.threads);
+    let data = drape_runtime::corner_picks::load_corner_picks(&a.clouds)?;
+    let cfg = CornerTrainConfig { epochs: a.epochs, seed: a.seed, mirror: !a.no_mirror, ..Default::default() };
+    let bar = ProgressBar::new(a.epochs as u64);
+    bar.set_style(
+        ProgressStyle::with_template("training {bar:30} epoch {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let sources = a.clouds.iter().map(|c| c.display().to_string()).collect();
+    let outcome = train_and_test(&data.picks, &cfg, &a.out, (sources, data.digest.clone()), &mut |p| {
+        bar.set_position(p.epoch as u64 - u64::from(p.step < p.steps));
+        bar.set_message(format!("loss {:.3}", p.loss));
+    })?;
+    bar.finish_and_clear();
+    let t = outcome.card.training.as_ref().expect("train_and_test records the training");
+    match format {
+        Format::Json => println!(
+            "{}",
+            serde_json::json!({
+                "out": a.out,
+                "records": data.records,
+                "holder_off_corner": data.holder_off_corner,
+                "training": t,
+            })
+        ),
+        _ => {
+            let pct = |k: usize| 100.0 * k as f64 / t.test_samples.max(1) as f64;
+            println!(
+                "{} corner picks with the holder on a corner ({} records read, {} with the holder off a corner left out)",
+                data.picks.len(),
+                data.records,
+                data.holder_off_corner
+            );
+            println!(
+                "trained on {}, tested on the {} picks of garments it never saw: the network took a corner next to the held one in {} ({:.0}%), the rule in {} ({:.0}%); one faced the camera in {} ({:.0}%)",
+                t.train_samples,
+                t.test_samples,
+                t.test_hits,
+                pct(t.test_hits),
+                t.rule_test_hits,
+                pct(t.rule_test_hits),
+                t.test_ceiling,
+                pct(t.test_ceiling)
+            );
+            println!("written to {}", a.out.display());
+        }
+    }
+    Ok(Exit::Ok)
+}

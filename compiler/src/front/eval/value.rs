@@ -413,7 +413,7 @@ pub(crate) fn eval_tune_body(db: &mut Db, memo: &mut Memo, cx: Cx, body: &Node<a
 }
 
 /// The feature names `pick` accepts.
-const FEATURES: [&str; 4] = ["nearest", "lowest", "extreme", "corner"];
+const FEATURES: [&str; 5] = ["nearest", "lowest", "extreme", "corner", "learned_corner"];
 
 /// `pick FEATURE [DIRECTION]`.
 fn eval_pick(db: &mut Db, memo: &mut Memo, cx: Cx, p: &Node<ast::Pick>) -> Ev<Feature> {
@@ -429,6 +429,7 @@ fn eval_pick(db: &mut Db, memo: &mut Memo, cx: Cx, p: &Node<ast::Pick>) -> Ev<Fe
         ("nearest", None) => Ok(Feature::Nearest),
         ("lowest", None) => Ok(Feature::Lowest),
         ("corner", None) => Ok(Feature::Corner),
+        ("learned_corner", None) => Ok(Feature::LearnedCorner),
         ("extreme", Some(d)) => eval_direction(db, memo, cx, d).map(|direction| Feature::Extreme { direction }),
         ("extreme", None) => Err(unknown(
             db,
@@ -436,7 +437,7 @@ fn eval_pick(db: &mut Db, memo: &mut Memo, cx: Cx, p: &Node<ast::Pick>) -> Ev<Fe
             "extreme along what?",
             "say which way, e.g. `pick extreme -y` (the point furthest towards the right arm)".into(),
         )),
-        ("nearest" | "lowest" | "corner", Some(d)) => Err(fail(
+        ("nearest" | "lowest" | "corner" | "learned_corner", Some(d)) => Err(fail(
             db,
             cx,
             Diagnostic::new(Code::UnknownFeature, format!("`pick {}` takes no direction", name.node))
@@ -446,9 +447,10 @@ fn eval_pick(db: &mut Db, memo: &mut Memo, cx: Cx, p: &Node<ast::Pick>) -> Ev<Fe
         (other, _) => {
             let help = match did_you_mean(other, FEATURES.into_iter()) {
                 Some(s) => format!(
-                    "did you mean `{s}`? The features are `nearest`, `lowest`, `corner` and `extreme DIRECTION`"
+                    "did you mean `{s}`? The features are `nearest`, `lowest`, `corner`, `learned_corner` and `extreme DIRECTION`"
                 ),
-                None => "the features are `nearest`, `lowest`, `corner` and `extreme DIRECTION`".to_string(),
+                None => "the features are `nearest`, `lowest`, `corner`, `learned_corner` and `extreme DIRECTION`"
+                    .to_string(),
             };
             Err(unknown(db, format!("unknown grasp feature `{other}`"), "not a feature", help))
         }
