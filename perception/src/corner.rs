@@ -116,7 +116,8 @@ pub fn is_near(p: &[f64; 3], corners: &[[f64; 3]]) -> bool {
 pub struct CornerPick {
     /// The search region.
     pub image: CornerImage,
-    /// The two corners next to the held one (the garment's mesh, in the simulator).
+    /// The corners the grasp should take (the garment's mesh, in the simulator): for the
+    /// library's lay-down, the one at the other end of the long edge from the held corner.
     pub next: Vec<[f64; 3]>,
     /// The point the run's feature took.
     pub taken: [f64; 3],
@@ -130,7 +131,7 @@ impl CornerPick {
         self.image.label(&self.next)
     }
 
-    /// Whether `p` is a corner next to the held one.
+    /// Whether `p` is one of the target corners.
     pub fn hit(&self, p: &[f64; 3]) -> bool {
         is_near(p, &self.next)
     }
@@ -177,10 +178,10 @@ pub struct CornerTraining {
     pub seed: u64,
     /// Mean loss of each epoch.
     pub epoch_losses: Vec<f64>,
-    /// Held-out picks whose best pixel is a corner next to the held one (this network, run on
+    /// Held-out picks whose best pixel is a target corner ([`CornerPick::next`]; this network, run on
     /// tract).
     pub test_hits: usize,
-    /// Held-out picks where the library's rule (`pick corner`) took such a corner.
+    /// Held-out picks where the run's own feature (the `corner` rule) took one.
     pub rule_test_hits: usize,
     /// Held-out picks with such a corner among the pixels at all (no pick can do better).
     pub test_ceiling: usize,

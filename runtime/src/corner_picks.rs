@@ -2,8 +2,11 @@
 //! ([`drape_perception::corner`]): the `--clouds` records of `pick corner` and `pick
 //! learned_corner` slots (`drape sim survey --clouds`), each with the simulator's truth of where
 //! the garment's corners were. A pick is kept when the other gripper holds the garment within
-//! [`NEAR`] of a corner; its targets are the two corners next to that one (either makes the held
-//! and the grasped corner the two ends of an edge).
+//! [`NEAR`] of a corner; its target is the corner at the other end of the *long* edge from that
+//! one (both, for a square). The short edge's corner is next to the held one too, but the
+//! lay-down drags the garment out along the held edge: held by its short edge, a towel hangs too
+//! far below the grippers to lie flat (on 120 towel runs, a first network taught both corners
+//! took the short edge's in 24, of which 5 ended flat, against 32 of its 56 long-edge grasps).
 
 use std::path::{Path, PathBuf};
 
@@ -132,9 +135,18 @@ pub fn load_corner_picks(folders: &[PathBuf]) -> Result<CornerPicks, CornerPicks
             continue;
         }
         digest_input.extend_from_slice(drape_core::sha256_hex(&bytes).as_bytes());
+        // Corners 0-1 and 2-3 share an edge of the flat width, 1-2 and 3-0 one of its height.
+        let [w, h] = truth.flat_size;
+        let length = |k: usize| if held / 2 == k / 2 { w } else { h };
+        let (a, b) = ((held + 1) % 4, (held + 3) % 4);
+        let next = match length(a).total_cmp(&length(b)) {
+            std::cmp::Ordering::Greater => vec![c[a]],
+            std::cmp::Ordering::Less => vec![c[b]],
+            std::cmp::Ordering::Equal => vec![c[a], c[b]],
+        };
         picks.push(CornerPick {
             image: CornerImage::new(&record.garment, record.designed, record.search),
-            next: vec![c[(held + 1) % 4], c[(held + 3) % 4]],
+            next,
             taken: record.picked,
             // Each simulated garment has its own size: it names the garment across runs.
             garment: format!("{:.4} x {:.4} m", truth.flat_size[0], truth.flat_size[1]),
@@ -154,4 +166,65 @@ pub fn load_corner_picks(folders: &[PathBuf]) -> Result<CornerPicks, CornerPicks
         holder_off_corner: off,
         digest: drape_core::sha256_hex(&digest_input),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use drape_core::Arm;
+
+    /// A `w` x `h` sheet hanging flat from its corner (0, 0), held at the top left.
+    fn record(w: f64, h: f64, holder_offset: f64) -> FineTuneCloud {
+        let (mut vertices, mut flat) = (Vec::new(), Vec::new());
+        for i in 0..=20 {
+            for j in 0..=20 {
+                let (u, v) = (w * i as f64 / 20.0, h * j as f64 / 20.0);
+                flat.push([u, v]);
+                vertices.push([0.6, u - w / 2.0, 1.0 - v]);
+            }
+        }
+        FineTuneCloud {
+            step: 3,
+            slot: 1,
+            arm: Arm::Right,
+            feature: "corner".into(),
+            designed: [0.6, 0.0, 1.0 - h / 2.0],
+            search: [0.3, 0.3, 0.3],
+            holder: Some([0.6, -w / 2.0 + holder_offset, 1.0]),
+            picked: [0.6, w / 2.0, 1.0],
+            other_corner: None,
+            garment: vertices.clone(),
+            truth: Some(GarmentTruth { vertices, flat, flat_size: [w, h] }),
+        }
+    }
+
+    #[test]
+    fn the_target_is_the_far_end_of_the_held_corners_long_edge() {
+        let dir = tempfile::tempdir().unwrap();
+        // Tall: the long edge runs down from the held corner; wide: across the top.
+        record(0.3, 0.5, 0.0).write_into(&dir.path().join("tall.clouds")).unwrap();
+        record(0.5, 0.3, 0.0).write_into(&dir.path().join("wide.clouds")).unwrap();
+        // Held 10 cm from its corner: left out.
+        record(0.5, 0.3, 0.1).write_into(&dir.path().join("off.clouds")).unwrap();
+        let picks = load_corner_picks(&[dir.path().to_path_buf()]).unwrap();
+        assert_eq!((picks.records, picks.holder_off_corner, picks.picks.len()), (3, 1, 2));
+        let (tall, wide) = (&picks.picks[0], &picks.picks[1]);
+        assert_eq!(tall.next, vec![[0.6, -0.15, 0.5]]);
+        assert_eq!(wide.next, vec![[0.6, 0.25, 1.0]]);
+        // The record's pick (the top-right corner) is the target of the wide sheet only.
+        assert!(!tall.hit(&tall.taken) && wide.hit(&wide.taken));
+        assert_ne!(tall.garment, wide.garment);
+    }
+
+    #[test]
+    fn a_broken_record_is_named_and_an_empty_folder_says_what_it_found() {
+        let dir = tempfile::tempdir().unwrap();
+        let e = load_corner_picks(&[dir.path().to_path_buf()]).unwrap_err();
+        assert!(matches!(e, CornerPicksError::Empty { considered: 0, .. }), "{e}");
+        std::fs::write(dir.path().join("step-001.json"), "[1, 2").unwrap();
+        let e = load_corner_picks(&[dir.path().to_path_buf()]).unwrap_err();
+        assert!(matches!(&e, CornerPicksError::Record { path, .. } if path.ends_with("step-001.json")), "{e}");
+        let e = load_corner_picks(&[dir.path().join("missing")]).unwrap_err();
+        assert!(matches!(e, CornerPicksError::Io { .. }), "{e}");
+    }
 }

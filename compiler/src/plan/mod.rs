@@ -389,12 +389,12 @@ pub enum Feature {
     /// point (thesis Fig. 6.2). A region cut above the table still measures from the garment's
     /// real bottom.
     Corner,
-    /// The corner next to the held one as the corner network sees it: of the search region's
-    /// points (in a box of the region's half extents, as the network was trained), the one whose
-    /// pixel the network scores highest (`drape_perception::corner`; the runtime loads the
-    /// network from `models/corner`, or `--models DIR`'s `corner/`). On 98 held-out simulated towel
-    /// hangs the shipped network took such a corner in about 70%, the [`Feature::Corner`] rule in
-    /// 53% (docs/flattening.md).
+    /// The corner at the other end of the held corner's long edge, as the corner network sees
+    /// it: of the search region's points (in a box of the region's half extents, as the network
+    /// was trained), the one whose pixel the network scores highest (`drape_perception::corner`;
+    /// the runtime loads the network from `models/corner`, or `--models DIR`'s `corner/`). On 97
+    /// held-out simulated towel hangs the shipped network took it in 62%, the [`Feature::Corner`]
+    /// rule in 55% (models/README.md).
     LearnedCorner,
     /// Not a point but a separation: how far apart the two grippers holding the garment should be,
     /// `fraction` of the cloth's length between them (estimated at run time from how much the

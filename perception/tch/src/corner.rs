@@ -1,5 +1,5 @@
 //! Training the corner network ([`drape_perception::corner`]) on tch: per-pixel binary cross
-//! entropy against "within 5 cm of a corner next to the held one", over the pixels that hold a
+//! entropy against "within 5 cm of a target corner" (`CornerPick::next`), over the pixels that hold a
 //! garment point, the positives weighted up by how rare they are; Adam with weight decay; the
 //! training images mirrored left-right at random (a towel hung from its left corner looks like one
 //! hung from its right, mirrored). Dropout (10%) before the last layer. The weights are saved as
@@ -280,7 +280,7 @@ pub struct CornerOutcome {
 
 /// Trains a corner network of this build's layers on the picks of four garments in five
 /// ([`held_out`]), writes it to `dir` with its card, loads it back on tract (as the runtime will)
-/// and counts on the held-out garments how often its best pixel is a corner next to the held one,
+/// and counts on the held-out garments how often its best pixel is a target corner,
 /// against the library's rule and the ceiling. `sources` and `digest` name the data on the card.
 pub fn train_and_test(
     picks: &[CornerPick],

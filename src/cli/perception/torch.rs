@@ -335,7 +335,7 @@ pub fn train_corner(a: TrainCornerArgs, format: Format) -> Result<Exit, Failure>
                 data.holder_off_corner
             );
             println!(
-                "trained on {}, tested on the {} picks of garments it never saw: the network took a corner next to the held one in {} ({:.0}%), the rule in {} ({:.0}%); one faced the camera in {} ({:.0}%)",
+                "trained on {}, tested on the {} picks of garments it never saw: the network took a target corner (the far end of the held corner's long edge) in {} ({:.0}%), the runs' own feature in {} ({:.0}%); one faced the camera in {} ({:.0}%)",
                 t.train_samples,
                 t.test_samples,
                 t.test_hits,
