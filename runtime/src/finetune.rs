@@ -318,22 +318,30 @@ pub fn pick(
             Feature::LearnedCorner => f64::MIN,
         }
     };
-    let picked = candidates.iter().max_by(|a, b| score(a).total_cmp(&score(b))).copied().copied().ok_or(
-        FineTuneError::NoGarment {
-            slot: slot.id,
-            arm: slot.arm,
-            designed: slot.designed,
-            region: slot.search,
-            cloud: cloud_points,
-            garment: garment.len(),
-            nearest: garment.iter().map(|p| dist(p, &slot.designed)).min_by(f64::total_cmp),
-        },
-    )?;
+    let picked = candidates
+        .iter()
+        .max_by(|a, b| score(a).total_cmp(&score(b)))
+        .copied()
+        .copied()
+        .ok_or_else(|| no_garment(slot, garment, cloud_points))?;
     let correction: [f64; 3] = std::array::from_fn(|i| picked[i] + slot.offset[i] - slot.designed[i]);
     if !correction.iter().all(|c| c.is_finite()) {
         return Err(FineTuneError::OutsideEnvelope { slot: slot.id, correction, envelope: slot.envelope });
     }
     Ok((picked, correction))
+}
+
+/// No garment point in the slot's search region: what was seen instead.
+fn no_garment(slot: &FineTuneSlot, garment: &[[f64; 3]], cloud_points: usize) -> FineTuneError {
+    FineTuneError::NoGarment {
+        slot: slot.id,
+        arm: slot.arm,
+        designed: slot.designed,
+        region: slot.search,
+        cloud: cloud_points,
+        garment: garment.len(),
+        nearest: garment.iter().map(|p| dist(p, &slot.designed)).min_by(f64::total_cmp),
+    }
 }
 
 /// A [`Feature::LearnedCorner`] slot's pick: of the garment points in the search region, the one
@@ -354,15 +362,7 @@ pub fn pick_learned(
         message: e.to_string(),
     })?;
     let correction = |p: [f64; 3]| -> [f64; 3] { std::array::from_fn(|i| p[i] + slot.offset[i] - slot.designed[i]) };
-    let picked = image.best(&scores, |p| in_search(slot, p)).ok_or(FineTuneError::NoGarment {
-        slot: slot.id,
-        arm: slot.arm,
-        designed: slot.designed,
-        region: slot.search,
-        cloud: cloud_points,
-        garment: garment.len(),
-        nearest: garment.iter().map(|p| dist(p, &slot.designed)).min_by(f64::total_cmp),
-    })?;
+    let picked = image.best(&scores, |p| in_search(slot, p)).ok_or_else(|| no_garment(slot, garment, cloud_points))?;
     let other = garment.iter().min_by(|a, b| a[2].total_cmp(&b[2])).and_then(|l| {
         let away = [picked[0] - l[0], picked[1] - l[1]];
         image

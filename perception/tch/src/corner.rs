@@ -14,9 +14,10 @@ use serde::{Deserialize, Serialize};
 use tch::nn::{self, OptimizerConfig};
 use tch::{Device, Kind, Tensor};
 
-use drape_perception::card::{ModelError, SAFETENSORS_FILE, WeightsFile, WeightsFormat};
+use drape_perception::card::ModelError;
 use drape_perception::corner::{CHANNELS, CornerCard, CornerPick, CornerTraining, OnnxCornerNet, PIXELS, held_out};
 
+use crate::model::save_safetensors;
 use crate::train::{Progress, TrainError};
 
 /// The corner network on tch; variable names as the ONNX graph reads them
@@ -111,20 +112,8 @@ impl TrainedCorner {
             .flat_map(|(k, (vs, _))| vs.variables().into_iter().map(move |(n, t)| (format!("members.{k}.{n}"), t)))
             .collect();
         tensors.sort_by(|a, b| a.0.cmp(&b.0));
-        let tmp = dir.join(format!(".{SAFETENSORS_FILE}.{}.partial.safetensors", std::process::id()));
-        Tensor::write_safetensors(&tensors, &tmp)
-            .map_err(|e| ModelError::Torch { path: tmp.clone(), message: e.to_string() })?;
-        let bytes = std::fs::read(&tmp).map_err(|source| ModelError::Io { path: tmp.clone(), source })?;
-        let _ = std::fs::remove_file(&tmp);
-        let path = dir.join(SAFETENSORS_FILE);
-        drape_core::write_atomic(&path, &bytes).map_err(|source| ModelError::Io { path, source })?;
         card.members = self.members.len();
-        card.weights = WeightsFile {
-            format: WeightsFormat::Safetensors,
-            file: SAFETENSORS_FILE.into(),
-            bytes: bytes.len() as u64,
-            sha256: drape_core::sha256_hex(&bytes),
-        };
+        card.weights = save_safetensors(dir, |tmp| Tensor::write_safetensors(&tensors, tmp))?;
         card.save(dir)?;
         Ok(card)
     }

@@ -90,8 +90,17 @@ fn refold(b: &crate::nets::Backbone, kind: Kind, channels_last: bool) -> FoldedB
 /// Writes a VarStore's weights as safetensors into `dir` atomically (through a temporary file,
 /// because libtorch writes to paths) and returns their [`WeightsFile`] entry.
 pub fn save_varstore(vs: &nn::VarStore, dir: &Path) -> Result<WeightsFile, ModelError> {
+    save_safetensors(dir, |tmp| vs.save(tmp))
+}
+
+/// Writes safetensors weights with `write` to a temporary file, then atomically to
+/// `DIR/model.safetensors`; returns the file's entry for the card.
+pub fn save_safetensors(
+    dir: &Path,
+    write: impl FnOnce(&Path) -> Result<(), tch::TchError>,
+) -> Result<WeightsFile, ModelError> {
     let tmp = dir.join(format!(".{SAFETENSORS_FILE}.{}.partial.safetensors", std::process::id()));
-    vs.save(&tmp).map_err(|e| ModelError::Torch { path: tmp.clone(), message: e.to_string() })?;
+    write(&tmp).map_err(|e| ModelError::Torch { path: tmp.clone(), message: e.to_string() })?;
     let bytes = std::fs::read(&tmp).map_err(|source| ModelError::Io { path: tmp.clone(), source })?;
     let _ = std::fs::remove_file(&tmp);
     let path = dir.join(SAFETENSORS_FILE);
